@@ -1,0 +1,336 @@
+"""Typed settings for every stage, and the named presets.
+
+One frozen dataclass per stage, checked in ``__post_init__``.  A variant is
+``dataclasses.replace(cfg, ...)``; :func:`build_config` turns flat keyword
+options (as the command line and :func:`steadyframe.stabilize` take them) into
+a :class:`Config`, starting from a preset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from .types import OptionError
+
+__all__ = [
+    "AnalysisConfig",
+    "ChannelConfig",
+    "FitConfig",
+    "SmoothConfig",
+    "RenderConfig",
+    "Config",
+    "PRESETS",
+    "build_config",
+    "flat_options",
+]
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise OptionError(msg)
+
+
+def _one_of(value: str, choices, what: str) -> None:
+    if value not in choices:
+        raise OptionError(f"unknown {what} {value!r}; choose one of: {', '.join(sorted(choices))}")
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """How the frame the estimator sees is prepared from the decoded frame.
+
+    scale : float
+        Analysis width / full width, in (0, 1]; ``0`` picks a scale so that the
+        analysis frame is about ``target_width`` pixels wide.
+    denoise : {"none", "gaussian", "median", "bilateral"}
+    clahe : bool
+        Contrast-limited adaptive histogram equalization before detection (low light).
+    """
+
+    scale: float = 0.0
+    target_width: int = 480
+    denoise: str = "gaussian"
+    clahe: bool = False
+    clahe_clip: float = 3.0
+
+    def __post_init__(self):
+        _check(0.0 <= self.scale <= 1.0, f"analysis scale must be in (0, 1], got {self.scale}")
+        _check(16 <= self.target_width <= 8192, f"analysis width must be 16..8192, got {self.target_width}")
+        _one_of(self.denoise, {"none", "gaussian", "median", "bilateral"}, "denoise filter")
+        _check(self.clahe_clip > 0, "clahe clip limit must be > 0")
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """Feature channel settings (shared by all channels; each reads what it needs).
+
+    name : str
+        Registered channel name: ``orb``, ``sift``, ``akaze``, ``klt`` ...
+    max_keypoints : int
+        Keypoints kept per frame after spreading.
+    spread : {"grid", "anms", "none"}
+        How keypoints are spread over the image (seed 000's improved ORB).
+    grid : (int, int)
+        Grid cells (columns, rows) for ``spread="grid"``.
+    matcher : {"bf", "flann"}
+    ratio : float
+        Lowe ratio (0 disables the ratio test).
+    mutual : bool
+        Keep only mutual nearest neighbours.
+    top_n : int
+        Keep the N best matches by distance (0 keeps all; seed 001: 100).
+    klt_min_tracks : int
+        Re-detect corners when fewer tracks survive.
+    klt_fb_threshold : float
+        Forward-backward error limit, analysis pixels.
+    """
+
+    name: str = "klt"
+    max_keypoints: int = 1000
+    spread: str = "grid"
+    grid: tuple[int, int] = (8, 6)
+    matcher: str = "bf"
+    ratio: float = 0.8
+    mutual: bool = False
+    top_n: int = 0
+    klt_min_tracks: int = 150
+    klt_fb_threshold: float = 1.0
+    klt_window: int = 21
+    klt_levels: int = 3
+    quality: float = 0.01
+    min_distance: int = 8
+
+    def __post_init__(self):
+        _check(8 <= self.max_keypoints <= 100_000, f"max keypoints must be 8..100000, got {self.max_keypoints}")
+        _one_of(self.spread, {"grid", "anms", "none"}, "keypoint spread")
+        _one_of(self.matcher, {"bf", "flann"}, "matcher")
+        _check(self.ratio == 0 or 0.3 <= self.ratio <= 1.0, f"ratio must be 0 or in [0.3, 1], got {self.ratio}")
+        _check(self.top_n >= 0, f"top-n must be >= 0, got {self.top_n}")
+        _check(len(self.grid) == 2 and min(self.grid) >= 1, f"grid must be two positive ints, got {self.grid}")
+        _check(self.klt_fb_threshold > 0, "KLT forward-backward threshold must be > 0")
+        _check(self.klt_window >= 5 and self.klt_levels >= 0, "KLT window must be >= 5 and levels >= 0")
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Motion model and robust estimator.
+
+    model : {"translation", "rigid", "similarity", "affine", "homography"}
+    estimator : {"ransac", "magsac", "rigid2pt", "acontrario", "lstsq"}
+    threshold : float
+        Inlier threshold in full-frame pixels (ignored by ``acontrario``).
+    min_inliers : int
+        Fewer inliers than this is a failed fit.
+    reject_moving : float
+        Drop correspondences whose displacement departs from the dominant one by
+        more than this many pixels before fitting (seed 003); 0 disables.
+    fallback : {"direct", "predict", "identity"}
+        First fallback when features fail (direct alignment, then prediction,
+        then identity follow in that order).
+    max_shift : float
+        A fit moving the image centre by more than this fraction of the frame
+        diagonal is implausible and rejected.
+    """
+
+    model: str = "similarity"
+    estimator: str = "ransac"
+    threshold: float = 2.0
+    min_inliers: int = 12
+    iterations: int = 500
+    confidence: float = 0.995
+    reject_moving: float = 0.0
+    fallback: str = "direct"
+    max_shift: float = 0.25
+    seed: int = 0
+
+    def __post_init__(self):
+        _one_of(self.model, {"translation", "rigid", "similarity", "affine", "homography"}, "motion model")
+        _one_of(self.fallback, {"direct", "predict", "identity"}, "fallback")
+        _check(0 < self.threshold <= 100, f"inlier threshold must be in (0, 100] px, got {self.threshold}")
+        _check(self.min_inliers >= 2, f"min inliers must be >= 2, got {self.min_inliers}")
+        _check(1 <= self.iterations <= 100_000, f"iterations must be 1..100000, got {self.iterations}")
+        _check(0 < self.confidence < 1, f"confidence must be in (0, 1), got {self.confidence}")
+        _check(self.reject_moving >= 0, "moving-object threshold must be >= 0")
+        _check(0 < self.max_shift <= 2, "max shift must be in (0, 2]")
+
+
+@dataclass(frozen=True)
+class SmoothConfig:
+    """Camera-path smoothing.
+
+    method : str
+        Registered smoother: ``gaussian``, ``kalman``, ``average``, ``median``,
+        ``kalman-median``, ``lock``, ``none`` ...
+    radius : int
+        Strength, in frames (Gaussian sigma is ``radius / 2``; window ``2*radius+1``).
+    lookahead : int or None
+        Future frames the smoother may use; None is offline (the whole clip).
+    """
+
+    method: str = "gaussian"
+    radius: int = 15
+    lookahead: int | None = None
+
+    def __post_init__(self):
+        _check(0 <= self.radius <= 10_000, f"smoothing radius must be 0..10000 frames, got {self.radius}")
+        _check(self.lookahead is None or 0 <= self.lookahead <= 10_000,
+               f"lookahead must be 0..10000 frames, got {self.lookahead}")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Compensation and output encoding.
+
+    border : {"black", "replicate", "reflect", "crop", "adaptive"}
+        ``crop``: one fixed zoom so that no border ever shows; ``adaptive``: a
+        smoothly varying zoom.
+    max_zoom : float
+        Upper bound of the crop zoom (1.0 = none).
+    codec : {"h264", "ffv1", "mjpeg", "hevc"}
+    """
+
+    border: str = "black"
+    max_zoom: float = 1.5
+    codec: str = "h264"
+    crf: int = 20
+    preset: str = "veryfast"
+    keep_audio: bool = True
+
+    def __post_init__(self):
+        _one_of(self.border, {"black", "replicate", "reflect", "crop", "adaptive"}, "border policy")
+        _check(1.0 <= self.max_zoom <= 4.0, f"max zoom must be in [1, 4], got {self.max_zoom}")
+        _one_of(self.codec, {"h264", "ffv1", "mjpeg", "hevc"}, "codec")
+        _check(0 <= self.crf <= 51, f"crf must be 0..51, got {self.crf}")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything one run needs."""
+
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    fit: FitConfig = field(default_factory=FitConfig)
+    smooth: SmoothConfig = field(default_factory=SmoothConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    preset: str = "default"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Config":
+        parts = {}
+        for f in fields(cls):
+            if f.name == "preset":
+                continue
+            sub = dict(d.get(f.name, {}))
+            if "grid" in sub:
+                sub["grid"] = tuple(sub["grid"])
+            parts[f.name] = f.default_factory()  # type: ignore[misc]
+            parts[f.name] = replace(parts[f.name], **sub)
+        return cls(**parts, preset=d.get("preset", "default"))
+
+
+# --- presets named after users ------------------------------------------------
+
+PRESETS: dict[str, Config] = {
+    "default": Config(),
+    # Low light underground: CLAHE before detection, more lenient for sparse features.
+    "mine": Config(
+        analysis=AnalysisConfig(clahe=True, denoise="bilateral"),
+        channel=ChannelConfig(name="klt", quality=0.003, min_distance=6, klt_min_tracks=80),
+        fit=FitConfig(model="similarity", min_inliers=8, threshold=3.0),
+        smooth=SmoothConfig(method="kalman-median", radius=10),
+        render=RenderConfig(border="replicate"),
+        preset="mine",
+    ),
+    # Drones: similarity model with moving-object rejection, strong smoothing, crop.
+    "uav": Config(
+        channel=ChannelConfig(name="klt"),
+        fit=FitConfig(model="similarity", reject_moving=8.0),
+        smooth=SmoothConfig(method="gaussian", radius=20),
+        render=RenderConfig(border="crop"),
+        preset="uav",
+    ),
+    # Handheld phones: rotation matters, adaptive zoom keeps borders out.
+    "handheld": Config(
+        channel=ChannelConfig(name="klt"),
+        fit=FitConfig(model="similarity"),
+        smooth=SmoothConfig(method="gaussian", radius=25),
+        render=RenderConfig(border="adaptive"),
+        preset="handheld",
+    ),
+    # Live operator view: small analysis frame, causal smoothing with short lookahead.
+    "realtime": Config(
+        analysis=AnalysisConfig(target_width=320),
+        channel=ChannelConfig(name="klt", max_keypoints=400, klt_min_tracks=100),
+        fit=FitConfig(model="similarity", iterations=200),
+        smooth=SmoothConfig(method="kalman", radius=10, lookahead=0),
+        render=RenderConfig(border="replicate", preset="ultrafast"),
+        preset="realtime",
+    ),
+}
+
+# flat option name -> (section, field)
+_FLAT = {
+    "scale": ("analysis", "scale"),
+    "analysis_width": ("analysis", "target_width"),
+    "denoise": ("analysis", "denoise"),
+    "clahe": ("analysis", "clahe"),
+    "channel": ("channel", "name"),
+    "max_keypoints": ("channel", "max_keypoints"),
+    "spread": ("channel", "spread"),
+    "matcher": ("channel", "matcher"),
+    "ratio": ("channel", "ratio"),
+    "mutual": ("channel", "mutual"),
+    "top_n": ("channel", "top_n"),
+    "model": ("fit", "model"),
+    "estimator": ("fit", "estimator"),
+    "threshold": ("fit", "threshold"),
+    "min_inliers": ("fit", "min_inliers"),
+    "reject_moving": ("fit", "reject_moving"),
+    "fallback": ("fit", "fallback"),
+    "seed": ("fit", "seed"),
+    "smoother": ("smooth", "method"),
+    "radius": ("smooth", "radius"),
+    "strength": ("smooth", "radius"),
+    "lookahead": ("smooth", "lookahead"),
+    "border": ("render", "border"),
+    "max_zoom": ("render", "max_zoom"),
+    "codec": ("render", "codec"),
+    "crf": ("render", "crf"),
+    "encoder_preset": ("render", "preset"),
+    "keep_audio": ("render", "keep_audio"),
+}
+
+
+def flat_options() -> list[str]:
+    """Names accepted by :func:`build_config` (and :func:`steadyframe.stabilize`)."""
+    return sorted(_FLAT)
+
+
+def build_config(preset: str = "default", **options: Any) -> Config:
+    """A :class:`Config` from a named preset with flat options applied on top.
+
+    Options whose value is None are ignored, so command-line defaults of None
+    leave the preset's value.  Unknown option names and values raise
+    :class:`~steadyframe.types.OptionError`.
+    """
+    if preset not in PRESETS:
+        raise OptionError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
+    cfg = PRESETS[preset]
+    changes: dict[str, dict[str, Any]] = {}
+    for key, value in options.items():
+        if value is None:
+            continue
+        if key not in _FLAT:
+            raise OptionError(f"unknown option {key!r}; known options: {', '.join(flat_options())}")
+        section, name = _FLAT[key]
+        changes.setdefault(section, {})[name] = value
+    try:
+        parts = {s: replace(getattr(cfg, s), **c) for s, c in changes.items()}
+    except TypeError as exc:  # wrong type for a field
+        raise OptionError(str(exc)) from None
+    return replace(cfg, **parts)
