@@ -1,0 +1,175 @@
+"""Channel protocol, the channel registry and the shared feature-channel logic."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+
+from .._registry import Registry
+from ..config import ChannelConfig
+from ..keypoints import anms, remove_border, spread_grid, top_k
+from ..matching import match
+from ..types import Correspondences, Features
+
+__all__ = ["CHANNELS", "Channel", "FeatureChannel", "as_gray", "select_keypoints", "keypoints_to_arrays", "BORDER"]
+
+CHANNELS: Registry = Registry("channel")
+
+#: Keypoints closer than this to the frame edge are dropped (seed 000's
+#: border keypoint removal), analysis pixels.
+BORDER = 8
+
+#: Frames smaller than this (either side) give no keypoints.
+MIN_SIDE = 16
+
+
+@runtime_checkable
+class Channel(Protocol):
+    """A source of frame-to-frame correspondences, stateful over a stream.
+
+    ``step(gray)`` returns pairs between the previous step's frame (``src``)
+    and this one (``dst``) in analysis-frame pixels; the first step after
+    :meth:`reset` returns ``Correspondences.empty(n_keypoints)``.
+    """
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def step(self, gray: np.ndarray) -> Correspondences: ...
+
+    def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences: ...
+
+
+def as_gray(gray) -> np.ndarray:
+    """Check an analysis frame: 2-D (or H x W x 1) uint8, returned C-contiguous."""
+    g = np.asarray(gray)
+    if g.ndim == 3 and g.shape[2] == 1:
+        g = g[:, :, 0]
+    if g.ndim != 2 or g.dtype != np.uint8:
+        raise ValueError(f"analysis frame must be a 2-D uint8 array, got {g.dtype} {g.shape}")
+    return np.ascontiguousarray(g)
+
+
+def select_keypoints(xy: np.ndarray, scores: np.ndarray, image_size, cfg: ChannelConfig,
+                     k: int | None = None, border: float = BORDER) -> np.ndarray:
+    """Indices of the keypoints to keep: border removal, then ``cfg.spread``.
+
+    ``image_size`` is ``(width, height)``; ``k`` defaults to ``cfg.max_keypoints``.
+    """
+    k = cfg.max_keypoints if k is None else k
+    idx = np.flatnonzero(remove_border(xy, image_size, border))
+    if idx.size == 0:
+        return idx.astype(np.intp)
+    pxy, ps = xy[idx], scores[idx]
+    if cfg.spread == "grid":
+        sel = spread_grid(pxy, ps, image_size, cfg.grid, k)
+    elif cfg.spread == "anms":
+        sel = anms(pxy, ps, k)
+    else:
+        sel = top_k(ps, k)
+    return idx[sel].astype(np.intp)
+
+
+class FeatureChannel:
+    """Detect-describe-match channel; subclasses implement :meth:`_detect`.
+
+    Each frame is detected once: the previous frame's :class:`Features` are kept
+    and matched against the current ones with :func:`steadyframe.matching.match`
+    (``cfg.matcher``, ``cfg.ratio``, ``cfg.mutual``, ``cfg.top_n``).
+    """
+
+    name = ""
+    binary = True
+    descriptor_size = 32
+    #: Sub-pixel refinement of matches: when > 0, each match's current-frame
+    #: position is refined by a Lucas-Kanade step of this window (no pyramid),
+    #: started at the matched keypoint; matches that the refinement moves by
+    #: more than ``refine_max_shift`` pixels are dropped as inconsistent.
+    refine_window = 0
+    refine_max_shift = 1.5
+
+    def __init__(self, cfg: ChannelConfig | None = None):
+        self.cfg = cfg if cfg is not None else ChannelConfig(name=self.name)
+        self._prev: Features | None = None
+        self._prev_shape: tuple | None = None
+        self._prev_gray: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(max_keypoints={self.cfg.max_keypoints}, spread={self.cfg.spread!r})"
+
+    def reset(self) -> None:
+        self._prev = None
+        self._prev_shape = None
+        self._prev_gray = None
+
+    def _empty_features(self) -> Features:
+        return Features.empty(self.descriptor_size, self.binary)
+
+    def detect(self, gray: np.ndarray) -> Features:
+        """Keypoints, scores and descriptors of one analysis frame (spread per ``cfg``)."""
+        g = as_gray(gray)
+        if min(g.shape) < MIN_SIDE or int(g.max()) == int(g.min()):
+            return self._empty_features()
+        f = self._detect(g)
+        if f.descriptors is None or len(f) == 0:
+            return self._empty_features()
+        return f
+
+    def _detect(self, gray: np.ndarray) -> Features:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def step(self, gray: np.ndarray) -> Correspondences:
+        g = as_gray(gray)
+        cur = self.detect(g)
+        prev, prev_shape, prev_gray = self._prev, self._prev_shape, self._prev_gray
+        self._prev, self._prev_shape = cur, g.shape
+        self._prev_gray = g.copy() if self.refine_window > 0 else None
+        if prev is None or prev_shape != g.shape or len(prev) == 0 or len(cur) == 0:
+            return Correspondences.empty(len(cur))
+        c = self.cfg
+        ia, ib, dist = match(prev, cur, method=c.matcher, ratio=c.ratio, mutual=c.mutual, top_n=c.top_n)
+        if ia.size == 0:
+            return Correspondences.empty(len(cur))
+        src, dst = prev.xy[ia], cur.xy[ib]
+        if prev_gray is not None:
+            src, dst, dist = self._refine(prev_gray, g, src, dst, dist)
+            if len(src) == 0:
+                return Correspondences.empty(len(cur))
+        return Correspondences(src, dst, len(cur), dist)
+
+    def _refine(self, prev_gray, gray, src, dst, dist):
+        """Sub-pixel current-frame positions of matched points (see ``refine_window``)."""
+        w = int(self.refine_window)
+        p0 = np.ascontiguousarray(src, np.float32).reshape(-1, 1, 2)
+        p1 = np.ascontiguousarray(dst, np.float32).reshape(-1, 1, 2).copy()
+        r, st, _ = cv2.calcOpticalFlowPyrLK(
+            prev_gray, gray, p0, p1, winSize=(w, w), maxLevel=0,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01),
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        if r is None:
+            return src, dst, dist
+        r = r.reshape(-1, 2)
+        ok = st.reshape(-1) == 1
+        shift = np.linalg.norm(r - dst, axis=1)
+        ok &= np.isfinite(shift)
+        # Not refinable (flat patch): keep the keypoint match as it is.
+        out = np.where(ok[:, None], r, dst).astype(np.float32)
+        keep = ~ok | (shift <= self.refine_max_shift)
+        return src[keep], out[keep], dist[keep]
+
+    def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences:
+        self.reset()
+        self.step(gray_a)
+        return self.step(gray_b)
+
+
+def keypoints_to_arrays(kps) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) float32 positions and (N,) float32 responses of OpenCV keypoints."""
+    if not kps:
+        return np.zeros((0, 2), np.float32), np.zeros(0, np.float32)
+    xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
+    s = np.array([k.response for k in kps], np.float32)
+    return xy, s

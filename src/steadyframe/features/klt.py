@@ -1,0 +1,138 @@
+"""``klt``: Shi-Tomasi corners tracked by pyramidal Lucas-Kanade.
+
+* Corners: ``cv2.goodFeaturesToTrack`` (quality ``cfg.quality``, minimum
+  distance ``cfg.min_distance``), several times more than needed, then spread
+  over the frame per ``cfg.spread`` (scored by their minimum eigenvalue).
+* Tracking: pyramidal LK (window ``cfg.klt_window``, ``cfg.klt_levels``
+  levels) from the previous frame to the current one, then a forward-backward
+  check: each tracked point is tracked back and dropped when it lands more
+  than ``cfg.klt_fb_threshold`` pixels from where it started.  The backward
+  pass starts from the original point (``OPTFLOW_USE_INITIAL_FLOW``), so it
+  needs no pyramid and costs about a quarter of the forward one; a wrong
+  forward track still comes back displaced (or fails to converge) and is
+  dropped.
+* Re-detection: when fewer than ``cfg.klt_min_tracks`` tracks survive, new
+  corners are added away from the surviving ones (at least
+  ``cfg.min_distance``), up to ``cfg.max_keypoints`` in all.
+
+``distance`` of the correspondences is the forward-backward error.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..config import ChannelConfig
+from ..keypoints import remove_border
+from ..types import Correspondences
+from ._base import BORDER, CHANNELS, MIN_SIDE, as_gray, select_keypoints
+
+__all__ = ["KltChannel"]
+
+#: Corner candidates detected per corner wanted (then spread).
+OVERSAMPLE = 3
+_NO_POINTS = np.zeros((0, 2), np.float32)
+
+
+@CHANNELS.register("klt")
+class KltChannel:
+    name = "klt"
+
+    def __init__(self, cfg: ChannelConfig | None = None):
+        self.cfg = cfg if cfg is not None else ChannelConfig(name=self.name)
+        c = self.cfg
+        self._win = (int(c.klt_window), int(c.klt_window))
+        self._crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
+        self._back_crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.01)
+        r = max(int(c.min_distance), 1)
+        self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        self.reset()
+
+    def __repr__(self) -> str:
+        c = self.cfg
+        return (f"KltChannel(max_keypoints={c.max_keypoints}, window={c.klt_window}, "
+                f"levels={c.klt_levels}, fb={c.klt_fb_threshold})")
+
+    def reset(self) -> None:
+        self._prev: np.ndarray | None = None
+        self._pts = _NO_POINTS
+
+    # -- corners -------------------------------------------------------------
+    def _detect(self, gray: np.ndarray, existing: np.ndarray, want: int) -> np.ndarray:
+        """Up to ``want`` new corners at least ``min_distance`` from ``existing``."""
+        h, w = gray.shape
+        if want <= 0 or min(h, w) < MIN_SIDE or int(gray.max()) == int(gray.min()):
+            return _NO_POINTS
+        c = self.cfg
+        mask = np.zeros((h, w), np.uint8)
+        b = BORDER
+        mask[b:h - b, b:w - b] = 255
+        if len(existing):
+            taken = np.zeros((h, w), np.uint8)
+            ij = np.rint(existing).astype(np.intp)
+            ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+            taken[ij[ok, 1], ij[ok, 0]] = 255
+            mask[cv2.dilate(taken, self._disk) > 0] = 0
+        n_cand = int(min(OVERSAMPLE * want, 100_000))
+        pts = cv2.goodFeaturesToTrack(gray, n_cand, float(c.quality), float(c.min_distance),
+                                      mask=mask, blockSize=3)
+        if pts is None or len(pts) == 0:
+            return _NO_POINTS
+        xy = pts.reshape(-1, 2).astype(np.float32)
+        if len(xy) <= want and c.spread != "anms":
+            return xy
+        # goodFeaturesToTrack returns corners strongest first; score them by
+        # rank (grid/none) or by their minimum eigenvalue (anms needs ratios).
+        if c.spread == "anms":
+            eig = cv2.cornerMinEigenVal(gray, 3)
+            ij = np.rint(xy).astype(np.intp)
+            scores = eig[ij[:, 1], ij[:, 0]].astype(np.float32)
+        else:
+            scores = np.arange(len(xy), 0, -1, dtype=np.float32)
+        idx = select_keypoints(xy, scores, (w, h), c, k=want, border=0)
+        return xy[idx]
+
+    # -- stream --------------------------------------------------------------
+    def step(self, gray: np.ndarray) -> Correspondences:
+        g = as_gray(gray)
+        c = self.cfg
+        prev, pts = self._prev, self._pts
+        if prev is None or prev.shape != g.shape or min(g.shape) < MIN_SIDE:
+            self._prev = g.copy()
+            self._pts = self._detect(g, _NO_POINTS, c.max_keypoints)
+            return Correspondences.empty(len(self._pts))
+
+        src = dst = _NO_POINTS
+        fb = np.zeros(0, np.float32)
+        if len(pts):
+            p0 = pts.reshape(-1, 1, 2)
+            p1, st, _ = cv2.calcOpticalFlowPyrLK(prev, g, p0, None, winSize=self._win,
+                                                 maxLevel=int(c.klt_levels), criteria=self._crit)
+            if p1 is not None:
+                pb, st_b, _ = cv2.calcOpticalFlowPyrLK(g, prev, p1, p0.copy(), winSize=self._win,
+                                                       maxLevel=0, criteria=self._back_crit,
+                                                       flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+                p1 = p1.reshape(-1, 2)
+                err = np.linalg.norm(pb.reshape(-1, 2) - pts, axis=1)
+                h, w = g.shape
+                good = ((st.reshape(-1) == 1) & (st_b.reshape(-1) == 1)
+                        & np.isfinite(err) & (err <= c.klt_fb_threshold)
+                        & remove_border(p1, (w, h), 0))
+                src, dst, fb = pts[good], p1[good], err[good].astype(np.float32)
+
+        cur = dst
+        if len(cur) < c.klt_min_tracks:
+            new = self._detect(g, cur, c.max_keypoints - len(cur))
+            if len(new):
+                cur = np.concatenate([cur, new]).astype(np.float32)
+        self._prev = g.copy()
+        self._pts = np.ascontiguousarray(cur, np.float32)
+        if len(src) == 0:
+            return Correspondences.empty(len(cur))
+        return Correspondences(src, dst, len(cur), fb)
+
+    def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences:
+        self.reset()
+        self.step(gray_a)
+        return self.step(gray_b)

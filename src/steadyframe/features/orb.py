@@ -1,0 +1,56 @@
+"""``orb``: seed 000's improved ORB channel.
+
+Detects several times more FAST/Harris candidates than are kept (low FAST
+threshold), spreads them over the frame (``cfg.spread``: grid cells or
+adaptive non-maximal suppression, after border removal), then computes rotated
+BRIEF descriptors for the kept keypoints only.  Matching is by Hamming distance;
+each match is then refined to sub-pixel accuracy by a small Lucas-Kanade step
+(:attr:`FeatureChannel.refine_window`), since FAST corners lie on whole pixels
+of their pyramid level.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..types import Features
+from ._base import CHANNELS, FeatureChannel, keypoints_to_arrays, select_keypoints
+
+__all__ = ["OrbChannel"]
+
+#: Candidates detected per kept keypoint.
+OVERSAMPLE = 4
+#: FAST threshold for candidates (OpenCV's default is 20).
+FAST_THRESHOLD = 7
+
+
+@CHANNELS.register("orb")
+class OrbChannel(FeatureChannel):
+    name = "orb"
+    binary = True
+    descriptor_size = 32
+    # FAST corners sit on whole pixels of their pyramid level; a small LK step
+    # makes the matches sub-pixel (mean corner error 0.44 -> ~0.05 px on the test photo).
+    refine_window = 9
+
+    def __init__(self, cfg=None):
+        super().__init__(cfg)
+        n = int(min(OVERSAMPLE * self.cfg.max_keypoints, 100_000))
+        self._orb = cv2.ORB_create(nfeatures=n, scaleFactor=1.2, nlevels=8,
+                                   fastThreshold=FAST_THRESHOLD)
+
+    def _detect(self, gray: np.ndarray) -> Features:
+        kps = self._orb.detect(gray, None)
+        if not kps:
+            return self._empty_features()
+        xy, s = keypoints_to_arrays(kps)
+        h, w = gray.shape
+        idx = select_keypoints(xy, s, (w, h), self.cfg)
+        if idx.size == 0:
+            return self._empty_features()
+        kps, desc = self._orb.compute(gray, [kps[i] for i in idx])
+        if desc is None or not kps:
+            return self._empty_features()
+        xy, s = keypoints_to_arrays(kps)
+        return Features(xy, s, desc, True)

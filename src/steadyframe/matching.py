@@ -1,0 +1,133 @@
+"""Descriptor matching between two :class:`~steadyframe.types.Features` sets.
+
+Binary descriptors (ORB, AKAZE) are compared by Hamming distance, float ones
+(SIFT) by L2.  ``method="bf"`` is OpenCV's brute-force matcher (exact);
+``method="flann"`` is FLANN with an LSH index for binary descriptors and a
+KD-tree forest for float ones (seed 001).  Then, in this order:
+
+1. Lowe's ratio test on the two nearest neighbours (``ratio=0`` disables it;
+   seed 001 uses 0.7 / 0.75 / 0.8 / 0.85),
+2. the mutual check (``a[i]``'s best match is ``b[j]`` and ``b[j]``'s best
+   match is ``a[i]``),
+3. keep the ``top_n`` best by distance (``0`` keeps all; seed 001 uses 100).
+
+Matches are returned sorted by distance (ties: lower index in ``a`` first).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .types import Features, OptionError
+
+__all__ = ["match", "METHODS"]
+
+METHODS = ("bf", "flann")
+
+_FLANN_INDEX_KDTREE = 1
+_FLANN_INDEX_LSH = 6
+
+
+def _empty():
+    return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0, np.float32)
+
+
+def _descriptors(f: Features, binary: bool) -> np.ndarray | None:
+    d = f.descriptors
+    if d is None or len(f) == 0:
+        return None
+    d = np.asarray(d)
+    if d.ndim != 2 or d.shape[0] == 0:
+        return None
+    dtype = np.uint8 if binary else np.float32
+    return np.ascontiguousarray(d, dtype=dtype)
+
+
+def _matcher(method: str, binary: bool):
+    if method == "bf":
+        return cv2.BFMatcher(cv2.NORM_HAMMING if binary else cv2.NORM_L2, crossCheck=False)
+    if binary:
+        index = dict(algorithm=_FLANN_INDEX_LSH, table_number=6, key_size=12, multi_probe_level=1)
+    else:
+        index = dict(algorithm=_FLANN_INDEX_KDTREE, trees=4)
+    return cv2.FlannBasedMatcher(index, dict(checks=64))
+
+
+def _knn(method: str, binary: bool, query: np.ndarray, train: np.ndarray, k: int):
+    """(best index, best distance, second distance or inf) per query row; -1 when none."""
+    n = query.shape[0]
+    best = np.full(n, -1, np.intp)
+    d1 = np.full(n, np.inf, np.float32)
+    d2 = np.full(n, np.inf, np.float32)
+    k = min(k, train.shape[0])
+    if method == "flann" and binary and train.shape[0] < 2:
+        method = "bf"  # LSH needs a few entries; exact search is trivial here
+    try:
+        knn = _matcher(method, binary).knnMatch(query, train, k=k)
+    except cv2.error:
+        if method == "bf":
+            raise
+        knn = _matcher("bf", binary).knnMatch(query, train, k=k)
+    for m in knn:
+        if len(m) == 0:
+            continue
+        q = m[0].queryIdx
+        best[q] = m[0].trainIdx
+        d1[q] = m[0].distance
+        if len(m) > 1:
+            d2[q] = m[1].distance
+    return best, d1, d2
+
+
+def match(a: Features, b: Features, *, method: str = "bf", ratio: float = 0.8,
+          mutual: bool = False, top_n: int = 0):
+    """Match descriptors of ``a`` (previous frame) to those of ``b`` (current frame).
+
+    Returns ``(ia, ib, dist)``: int indices into ``a`` and ``b`` and the float32
+    descriptor distance of each match (Hamming bits, or L2), best first.  Empty
+    arrays (shape ``(0,)``) when either side has no descriptors or nothing
+    survives the filters.  Unknown ``method`` raises
+    :class:`~steadyframe.types.OptionError` listing the choices.
+
+    >>> rng = np.random.default_rng(0)
+    >>> d = rng.integers(0, 256, (50, 32), dtype=np.uint8)
+    >>> xy = np.zeros((50, 2), np.float32)
+    >>> a = Features(xy, np.ones(50, np.float32), d, True)
+    >>> b = Features(xy[::-1].copy(), np.ones(50, np.float32), d[::-1].copy(), True)
+    >>> ia, ib, dist = match(a, b, ratio=0.8, mutual=True)
+    >>> bool(np.all(ib == 49 - ia)), float(dist.max()), len(ia)
+    (True, 0.0, 50)
+    """
+    if method not in METHODS:
+        raise OptionError(f"unknown matcher {method!r}; choose one of: {', '.join(METHODS)}")
+    ratio = float(ratio)
+    if ratio < 0:
+        raise OptionError(f"ratio must be 0 (off) or positive, got {ratio}")
+    binary = bool(a.binary)
+    if bool(b.binary) != binary:
+        raise ValueError("cannot match binary descriptors against float ones")
+    da, db = _descriptors(a, binary), _descriptors(b, binary)
+    if da is None or db is None:
+        return _empty()
+    if da.shape[1] != db.shape[1]:
+        raise ValueError(f"descriptor sizes differ: {da.shape[1]} and {db.shape[1]}")
+
+    best, d1, d2 = _knn(method, binary, da, db, 2 if ratio > 0 else 1)
+    keep = best >= 0
+    if ratio > 0:
+        # A lone candidate (second distance inf) passes: nothing to confuse it with.
+        keep &= d1 < ratio * d2
+    ia = np.flatnonzero(keep).astype(np.intp)
+    ib = best[ia]
+    dist = d1[ia]
+    if mutual and ia.size:
+        back, _, _ = _knn(method, binary, db, da, 1)
+        ok = back[ib] == ia
+        ia, ib, dist = ia[ok], ib[ok], dist[ok]
+    if ia.size == 0:
+        return _empty()
+    order = np.lexsort((ia, dist))
+    if top_n and top_n > 0:
+        order = order[:int(top_n)]
+    return ia[order], ib[order], dist[order].astype(np.float32)
