@@ -1,1 +1,59 @@
-"""(filled in by its module)"""
+"""Camera-path smoothers.
+
+A camera path is an ``(N, D)`` float64 array (row ``i``: the parameters of the
+cumulative camera transform of frame ``i``); a smoother returns the smoothed
+path of the same shape, columns treated independently.
+
+Registered names (``SMOOTHERS.names()``): ``average``, ``gaussian``,
+``kalman``, ``kalman-median``, ``l1``, ``lock``, ``median``, ``none``.
+
+>>> sm = make_smoother(SmoothConfig(method="gaussian", radius=15))
+>>> smoothed = sm.smooth(path)                 # offline
+>>> live = sm.causal(path, lookahead=5)        # out[t] uses path[:t + 6]
+>>> st = sm.stream(5); st.push(path[0]) ...; st.flush()   # == causal
+"""
+
+from __future__ import annotations
+
+from ..config import SmoothConfig
+from ..types import OptionError
+from ._base import SMOOTHERS, Smoother, SmootherStream, WindowStream
+from . import average, gaussian, identity, kalman, kalman_median, l1, lock, median  # noqa: F401  (register)
+from .average import AverageSmoother
+from .gaussian import GaussianSmoother
+from .identity import IdentitySmoother
+from .kalman import KalmanSmoother
+from .kalman_median import KalmanMedianSmoother
+from .l1 import L1Smoother
+from .lock import LockSmoother
+from .median import MedianSmoother
+
+__all__ = [
+    "SMOOTHERS",
+    "Smoother",
+    "SmootherStream",
+    "WindowStream",
+    "make_smoother",
+    "AverageSmoother",
+    "GaussianSmoother",
+    "IdentitySmoother",
+    "KalmanSmoother",
+    "KalmanMedianSmoother",
+    "L1Smoother",
+    "LockSmoother",
+    "MedianSmoother",
+]
+
+
+def make_smoother(cfg: SmoothConfig) -> Smoother:
+    """The smoother ``cfg.method`` with ``cfg.radius``.
+
+    Raises :class:`OptionError` for an unknown method, or for an offline-only
+    smoother (``l1``) combined with a finite ``cfg.lookahead``.
+    """
+    cls = SMOOTHERS.get(cfg.method)
+    sm = cls(radius=cfg.radius)
+    if sm.requires_offline and cfg.lookahead is not None:
+        raise OptionError(f"{cfg.method} smoother is offline only; "
+                          f"set lookahead to None (got {cfg.lookahead})")
+    return sm

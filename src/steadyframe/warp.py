@@ -1,0 +1,208 @@
+"""Frame compensation: warping frames by their corrections, and crop zooms.
+
+Conventions (see :mod:`steadyframe.types`): a correction ``W[i]`` is a 3x3
+float64 matrix mapping pixels of input frame ``i`` to output frame ``i``;
+pixel centres sit at integer coordinates, so a ``w x h`` frame covers the
+rectangle ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` and its centre is
+``((w - 1) / 2, (h - 1) / 2)``.
+
+Border policies (:data:`BORDERS`): ``black`` (constant 0), ``replicate``,
+``reflect`` (mirror without repeating the edge pixel), and ``crop`` /
+``adaptive``, for which the caller composes a zoom into the correction first
+(:func:`crop_zooms`, :func:`with_zoom`) and :func:`warp_frame` then samples
+with ``replicate`` as a safety net against sub-pixel slivers.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.ndimage import correlate1d, maximum_filter1d
+
+from .types import OptionError
+
+__all__ = ["BORDERS", "warp_frame", "zoom_matrix", "required_zoom", "crop_zooms", "with_zoom"]
+
+BORDERS: tuple[str, ...] = ("black", "replicate", "reflect", "crop", "adaptive")
+
+_CV_BORDER = {
+    "black": cv2.BORDER_CONSTANT,
+    "replicate": cv2.BORDER_REPLICATE,
+    "reflect": cv2.BORDER_REFLECT_101,
+    "crop": cv2.BORDER_REPLICATE,
+    "adaptive": cv2.BORDER_REPLICATE,
+}
+
+
+def _border(border: str) -> int:
+    try:
+        return _CV_BORDER[border]
+    except KeyError:
+        raise OptionError(f"unknown border policy {border!r}; choose one of: {', '.join(BORDERS)}") from None
+
+
+def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None) -> np.ndarray:
+    """``frame`` resampled so that input pixel ``x`` lands on output ``matrix @ x``.
+
+    Bilinear interpolation; the output has the input's size and dtype.
+    ``cv2.warpAffine`` is used when the matrix's last row is ``[0, 0, 1]``
+    (up to a common factor), ``cv2.warpPerspective`` otherwise.  ``out``, when
+    given, must have the frame's shape and dtype and receives the result.
+    """
+    M = np.asarray(matrix, dtype=np.float64)
+    if M.shape == (2, 3):
+        M = np.vstack([M, [0.0, 0.0, 1.0]])
+    if M.shape != (3, 3) or not np.all(np.isfinite(M)):
+        raise ValueError(f"warp matrix must be a finite 3x3 (or 2x3) array, got shape {M.shape}")
+    if frame.ndim not in (2, 3):
+        raise ValueError(f"frame must be (h, w) or (h, w, c), got shape {frame.shape}")
+    shape = frame.shape
+    h, w = shape[:2]
+    if out is not None and (out.shape != frame.shape or out.dtype != frame.dtype):
+        raise ValueError(f"out must be {frame.shape} {frame.dtype}, got {out.shape} {out.dtype}")
+    mode = _border(border)
+    if mode == cv2.BORDER_REFLECT_101:
+        # OpenCV's reflect path in warpAffine is ~3x slower than the others:
+        # pad by the margin the warp actually reaches, then warp with replicate.
+        frame, M = _reflect_pad(frame, M)
+        mode = cv2.BORDER_REPLICATE
+    kw = dict(flags=cv2.INTER_LINEAR, borderMode=mode, borderValue=0)
+    scale = max(abs(M[2, 0]), abs(M[2, 1]))
+    if scale <= 1e-12 * max(1.0, abs(M[2, 2])) and M[2, 2] != 0:
+        res = cv2.warpAffine(frame, M[:2] / M[2, 2], (w, h), dst=out, **kw)
+    else:
+        res = cv2.warpPerspective(frame, M, (w, h), dst=out, **kw)
+    if out is not None:
+        if res is not out:  # pragma: no cover - OpenCV reallocated
+            out[...] = res.reshape(out.shape)
+        return out
+    return res if res.shape == shape else res.reshape(shape)
+
+
+def _reflect_pad(frame: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frame padded by reflection where the output samples outside it, and the matrix."""
+    h, w = frame.shape[:2]
+    try:
+        Minv = np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return frame, M
+    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float)
+    src = corners @ Minv.T
+    if np.any(src[:, 2] <= 0):  # the output reaches the horizon: pad all we can
+        mx, my = w - 1, h - 1
+    else:
+        xy = src[:, :2] / src[:, 2:]
+        mx = int(np.ceil(max(0.0, -xy[:, 0].min(), xy[:, 0].max() - (w - 1)))) + 2
+        my = int(np.ceil(max(0.0, -xy[:, 1].min(), xy[:, 1].max() - (h - 1)))) + 2
+        mx, my = min(mx, w - 1), min(my, h - 1)
+    if mx <= 2 and my <= 2:
+        mx = my = 2
+    padded = cv2.copyMakeBorder(frame, my, my, mx, mx, cv2.BORDER_REFLECT_101)
+    T = np.array([[1.0, 0.0, -mx], [0.0, 1.0, -my], [0.0, 0.0, 1.0]])
+    return padded.reshape(padded.shape[:2] + frame.shape[2:]), M @ T
+
+
+def zoom_matrix(scale: float, size: tuple[int, int]) -> np.ndarray:
+    """3x3 zoom by ``scale`` about the centre of a ``size = (w, h)`` frame."""
+    w, h = size
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    s = float(scale)
+    return np.array([[s, 0.0, cx * (1.0 - s)],
+                     [0.0, s, cy * (1.0 - s)],
+                     [0.0, 0.0, 1.0]])
+
+
+def with_zoom(corrections, zooms, size: tuple[int, int]) -> np.ndarray:
+    """``zoom_matrix(zooms[i]) @ corrections[i]`` for every frame, (N, 3, 3)."""
+    W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
+    z = np.broadcast_to(np.asarray(zooms, dtype=np.float64), (W.shape[0],))
+    w, h = size
+    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+    Z = np.zeros_like(W)
+    Z[:, 0, 0] = Z[:, 1, 1] = z
+    Z[:, :2, 2] = c * (1.0 - z)[:, None]
+    Z[:, 2, 2] = 1.0
+    return Z @ W
+
+
+def required_zoom(corrections, size: tuple[int, int]) -> np.ndarray:
+    """Smallest zoom ``s >= 1`` per frame so that no border shows, (N,).
+
+    The output rectangle ``[-0.5, w-0.5] x [-0.5, h-0.5]``, shrunk about the
+    centre by ``1/s`` and mapped back through ``corrections[i]^-1``, must lie
+    inside the input rectangle.  Closed form: with ``t = 1/s`` a corner maps
+    to ``(p + t q)`` in homogeneous coordinates (``p`` the image of the centre,
+    ``q`` of the corner offset), so each side of the input rectangle and the
+    positivity of the homogeneous coordinate give one linear inequality
+    ``alpha + beta t >= 0``; the largest admissible ``t <= 1`` is exact for
+    affine and perspective corrections (a projective image of a rectangle is
+    inside a convex region iff its corners are).  ``inf`` when even a tiny
+    zoom cannot help (the centre maps outside the input frame).
+    """
+    W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
+    w, h = size
+    n = W.shape[0]
+    if n == 0:
+        return np.zeros(0)
+    Winv = np.linalg.inv(W)
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    hx, hy = w / 2.0, h / 2.0
+    p = Winv @ np.array([cx, cy, 1.0])                                   # (N, 3)
+    d = np.array([[-hx, -hy, 0.0], [hx, -hy, 0.0], [-hx, hy, 0.0], [hx, hy, 0.0]])
+    q = np.einsum("nij,kj->nki", Winv, d)                                # (N, 4, 3)
+    sign = np.where(p[:, 2] < 0, -1.0, 1.0)
+    p = p * sign[:, None]
+    q = q * sign[:, None, None]
+    lo_x, hi_x, lo_y, hi_y = -0.5, w - 0.5, -0.5, h - 0.5
+    P = p[:, None, :]
+    alpha = np.stack([P[..., 0] - lo_x * P[..., 2], hi_x * P[..., 2] - P[..., 0],
+                      P[..., 1] - lo_y * P[..., 2], hi_y * P[..., 2] - P[..., 1],
+                      P[..., 2] - 1e-9 * np.abs(P[..., 2])], -1)
+    alpha = np.broadcast_to(alpha, (n, 4, 5))
+    beta = np.stack([q[..., 0] - lo_x * q[..., 2], hi_x * q[..., 2] - q[..., 0],
+                     q[..., 1] - lo_y * q[..., 2], hi_y * q[..., 2] - q[..., 1],
+                     q[..., 2]], -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tmax = np.where(beta < 0, alpha / -beta, np.inf).min(axis=(1, 2))
+    tmax = np.minimum(tmax, 1.0)
+    bad = (alpha <= 0).any(axis=(1, 2)) | (p[:, 2] <= 0) | ~(tmax > 0)
+    with np.errstate(divide="ignore"):
+        s = 1.0 / tmax
+    s[bad] = np.inf
+    return s
+
+
+def crop_zooms(corrections, size: tuple[int, int], *, mode: str = "crop",
+               max_zoom: float = 1.5, radius: int = 15) -> np.ndarray:
+    """Per-frame zoom to compose with the corrections for ``crop``/``adaptive``.
+
+    ``crop``: one fixed zoom for the whole clip, the largest requirement of
+    :func:`required_zoom`.  ``adaptive``: a smoothly varying zoom -- the running
+    maximum of the requirement over ``+- radius`` frames, smoothed by a
+    Gaussian (sigma ``radius / 2``, truncated at ``+- radius``, which keeps it at
+    or above the requirement), then the maximum with the requirement.
+
+    Both are clipped to ``[1, max_zoom]``.  Where a frame needs more than
+    ``max_zoom`` the clipped zoom is not enough and borders show on that frame
+    (filled by replication when warping with ``border="crop"``/``"adaptive"``).
+    """
+    if mode not in ("crop", "adaptive"):
+        raise OptionError(f"unknown crop mode {mode!r}; choose one of: adaptive, crop")
+    if not max_zoom >= 1.0:
+        raise OptionError(f"max zoom must be >= 1, got {max_zoom}")
+    req = np.minimum(required_zoom(corrections, size), max_zoom)
+    n = req.shape[0]
+    if n == 0:
+        return req
+    if mode == "crop":
+        return np.full(n, req.max())
+    r = int(radius)
+    if r <= 0:
+        return req
+    run = maximum_filter1d(req, 2 * r + 1, mode="nearest")
+    k = np.arange(-r, r + 1, dtype=np.float64)
+    wts = np.exp(-0.5 * (k / (r / 2.0)) ** 2)
+    num = correlate1d(run, wts, mode="constant", cval=0.0)
+    den = correlate1d(np.ones(n), wts, mode="constant", cval=0.0)
+    z = np.maximum(num / den, req)
+    return np.clip(z, 1.0, max_zoom)
