@@ -1,0 +1,118 @@
+import math
+
+import numpy as np
+import pytest
+
+from steadyframe.metrics import (INTENSITY_BOUNDS, corner_error, intensity_segments,
+                                 motion_displacements, motion_intensity, registration_stats,
+                                 rmscd)
+from steadyframe.types import InputError
+
+
+def test_intensity_bounds():
+    assert INTENSITY_BOUNDS == (1.0, 3.0)
+    assert motion_intensity([0.0, 0.5, 0.999]) == "low"
+    assert motion_intensity([0.999]) == "low"
+    assert motion_intensity([1.0]) == "medium"
+    assert motion_intensity([2.999]) == "medium"
+    assert motion_intensity([3.0]) == "high"
+    assert motion_intensity([0.5, 5.5]) == "high"  # mean 3.0
+    assert motion_intensity(2.0) == "medium"
+    # vectors: |(0.6, 0.8)| = 1
+    assert motion_intensity([[0.6, 0.8]]) == "medium"
+    # failed estimates (NaN) are skipped
+    assert motion_intensity([0.2, np.nan]) == "low"
+
+
+def test_intensity_segments():
+    d = [0.1] * 30 + [2.0] * 30 + [7.0] * 5
+    assert intensity_segments(d) == ["low", "medium", "high"]
+    assert intensity_segments(d, segment=65) == ["medium"]  # mean (3+60+35)/65
+    with pytest.raises(InputError):
+        intensity_segments([], 30)
+    with pytest.raises(InputError):
+        intensity_segments([1.0], 0)
+    with pytest.raises(InputError):
+        motion_intensity([np.nan])
+
+
+def test_motion_displacements():
+    T = np.eye(3)
+    T[:2, 2] = (3.0, 4.0)
+    d = motion_displacements([np.eye(3), T], (100, 200))
+    assert d == pytest.approx([0.0, 5.0])
+
+
+def test_rmscd_known_values(photo):
+    assert rmscd(photo, photo) == 0.0
+    a = np.clip(photo, 0, 245)
+    b = a + np.uint8(10)
+    assert rmscd(a, b) == pytest.approx(10 * math.sqrt(3))  # channel sum, pixel mean
+    g = a[:, :, 0]
+    assert rmscd(g, g + np.uint8(10)) == pytest.approx(10.0)
+    # one channel off by 6 on half of the pixels: sqrt(0.5 * 36)
+    c = a.astype(float)
+    c[:128, :, 1] += 6
+    assert rmscd(a, c) == pytest.approx(math.sqrt(18))
+    # warping fill excluded with mask="auto"
+    d = a.copy()
+    d[:, :20] = 0
+    assert rmscd(a, d, mask="auto") == 0.0 < rmscd(a, d)
+    with pytest.raises(InputError, match="differ in size"):
+        rmscd(photo, photo[:10])
+
+
+def test_registration_stats_values_and_criteria():
+    vals = [9.0, 10.0, 11.0, np.nan]  # last attempt failed
+    r = registration_stats(vals)
+    assert r["attempted"] == 4 and r["succeeded"] == 3
+    assert r["mean_rmscd"] == pytest.approx(10.0)
+    assert r["variability"] == pytest.approx(np.std([9.0, 10.0, 11.0]))
+    assert r["reliability"] == pytest.approx(0.75)
+    assert r["criterion"] == "fit succeeded" and r["flags"]
+
+    # without ground truth: registered must not be worse than unregistered
+    r = registration_stats(vals, unregistered=[20.0, 5.0, 30.0, 20.0])
+    assert r["criterion"] == "rmscd <= unregistered"
+    assert r["correct"] == 2 and r["reliability"] == pytest.approx(0.5)
+    assert list(r["correct_mask"]) == [True, False, True, False]
+
+    # with ground truth: corner error < 2 px, takes precedence
+    r = registration_stats(vals, unregistered=[20.0] * 4, corner_errors=[0.5, 1.99, 2.0, 0.1])
+    assert r["criterion"] == "corner_error < 2 px"
+    assert r["correct"] == 2  # 2.0 is not < 2; the failed attempt never counts
+    assert r["reliability"] == pytest.approx(0.5)
+
+    # explicit failure flags
+    r = registration_stats([1.0, 2.0], succeeded=[True, False])
+    assert r["succeeded"] == 1 and r["mean_rmscd"] == 1.0 and r["variability"] == 0.0
+
+
+def test_registration_stats_from_frames(photo):
+    shifted = np.roll(photo, 3, axis=1)
+    pairs = [(photo, photo, shifted),     # perfect registration
+             (photo, shifted, photo),     # registration made it worse
+             (photo, None, shifted)]      # failed
+    r = registration_stats(iter(pairs))
+    assert r["attempted"] == 3 and r["succeeded"] == 2
+    assert r["criterion"] == "rmscd <= unregistered"
+    assert r["correct"] == 1
+    assert r["rmscd"][0] == 0.0 and math.isnan(r["rmscd"][2])
+
+
+def test_registration_stats_nothing_succeeded():
+    r = registration_stats([np.nan, np.nan])
+    assert r["mean_rmscd"] is None and r["variability"] is None
+    assert r["reliability"] == 0.0
+    assert any("no registration succeeded" in f for f in r["flags"])
+    with pytest.raises(InputError):
+        registration_stats([])
+    with pytest.raises(InputError, match="entries"):
+        registration_stats([1.0, 2.0], unregistered=[1.0])
+
+
+def test_corner_error():
+    T = np.eye(3)
+    T[0, 2] = 1.5
+    assert corner_error(T, np.eye(3), (100, 100)) == pytest.approx(1.5)
+    assert corner_error(np.eye(3), np.eye(3), (10, 10)) == 0.0
