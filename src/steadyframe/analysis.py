@@ -1,0 +1,190 @@
+"""Per-frame motion analysis: analysis frame, channel, robust fit, fallbacks.
+
+:class:`MotionAnalyzer` turns a stream of frames into one
+:class:`~steadyframe.types.FrameReport` per frame, holding the motion from the
+previous frame to this one (full-frame pixels).  When the channel or the fit
+fails it falls back, in order, to direct alignment (ECC seeded by phase
+correlation), to a motion predicted from recent frames, then to identity, and
+records which in ``report.status`` and why in ``report.reason``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+
+import cv2
+import numpy as np
+
+from .config import AnalysisConfig, Config
+from .features import make_channel
+from .motion import align_direct, fit_motion
+from .types import FitStatus, FrameReport, MotionFit
+
+__all__ = ["MotionAnalyzer", "prepare_gray", "analysis_scale"]
+
+log = logging.getLogger(__name__)
+
+
+def analysis_scale(width: int, cfg: AnalysisConfig) -> float:
+    """The analysis scale for frames ``width`` pixels wide (never upscales)."""
+    if cfg.scale > 0:
+        return float(cfg.scale)
+    return min(1.0, cfg.target_width / float(width))
+
+
+class _Preprocessor:
+    """Grey, scaled, denoised (and optionally CLAHE-equalised) analysis frames."""
+
+    def __init__(self, cfg: AnalysisConfig, width: int, height: int):
+        self.cfg = cfg
+        self.scale = analysis_scale(width, cfg)
+        self.size = (max(16, int(round(width * self.scale))), max(16, int(round(height * self.scale))))
+        self.scale = self.size[0] / float(width)
+        self._clahe = cv2.createCLAHE(clipLimit=cfg.clahe_clip, tileGridSize=(8, 8)) if cfg.clahe else None
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        gray = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if self.size != (gray.shape[1], gray.shape[0]):
+            gray = cv2.resize(gray, self.size, interpolation=cv2.INTER_AREA)
+        d = self.cfg.denoise
+        if d == "gaussian":
+            gray = cv2.GaussianBlur(gray, (3, 3), 0)
+        elif d == "median":
+            gray = cv2.medianBlur(gray, 3)
+        elif d == "bilateral":
+            gray = cv2.bilateralFilter(gray, 5, 25, 5)
+        if self._clahe is not None:
+            gray = self._clahe.apply(gray)
+        return gray
+
+
+def prepare_gray(frame: np.ndarray, cfg: AnalysisConfig) -> tuple[np.ndarray, float]:
+    """The analysis frame of ``frame`` and the scale it was taken at."""
+    pre = _Preprocessor(cfg, frame.shape[1], frame.shape[0])
+    return pre(frame), pre.scale
+
+
+def _scale_matrix(s: float) -> np.ndarray:
+    """Maps full-frame pixel coordinates to analysis coordinates (pixel centres kept)."""
+    off = 0.5 * s - 0.5
+    return np.array([[s, 0.0, off], [0.0, s, off], [0.0, 0.0, 1.0]])
+
+
+class MotionAnalyzer:
+    """Estimates the motion between consecutive frames of one stream.
+
+    Parameters
+    ----------
+    cfg : Config
+    width, height : int
+        Full frame size (pixels) of the stream.
+
+    Notes
+    -----
+    State (the channel's previous frame, recent motions) is reset by
+    :meth:`reset`; nothing is shared between instances.
+    """
+
+    def __init__(self, cfg: Config, width: int, height: int):
+        self.cfg = cfg
+        self.size = (int(width), int(height))
+        self._pre = _Preprocessor(cfg.analysis, width, height)
+        self.scale = self._pre.scale
+        self._S = _scale_matrix(self.scale)
+        self._S_inv = np.linalg.inv(self._S)
+        self.channel = make_channel(cfg.channel)
+        self._rng = np.random.default_rng(cfg.fit.seed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous frame and the motion history."""
+        self.channel.reset()
+        self._prev_gray: np.ndarray | None = None
+        self._recent: deque[np.ndarray] = deque(maxlen=5)
+        self._rng = np.random.default_rng(self.cfg.fit.seed)
+
+    def analyze(self, frame: np.ndarray, index: int, time_s: float | None = None) -> FrameReport:
+        """Report for ``frame``: motion from the previous frame to this one, with diagnostics.
+
+        ``frame`` is BGR (H, W, 3) or grey (H, W) uint8 at full size.  Never raises
+        on hard frames (black, blank, blurred, a cut); those fall back.
+        """
+        t0 = time.perf_counter()
+        gray = self._pre(frame)
+        t1 = time.perf_counter()
+        corr = self.channel.step(gray)
+        t2 = time.perf_counter()
+        rep = FrameReport(index=index, time=time_s, n_keypoints=int(corr.n_keypoints))
+        if self._prev_gray is None:
+            rep.status = FitStatus.FIRST
+            self._prev_gray = gray
+            rep.timings_ms = {"prepare": (t1 - t0) * 1e3, "features": (t2 - t1) * 1e3, "fit": 0.0}
+            return rep
+        rep.n_matches = len(corr)
+        full = corr.scaled(1.0 / self.scale)
+        fit = fit_motion(full.src, full.dst, self.cfg.fit, rng=self._rng, frame_size=self.size)
+        t3 = time.perf_counter()
+        if fit:
+            rep.status = FitStatus.OK
+            self._accept(rep, fit)
+        else:
+            rep.reason = fit.reason
+            self._fall_back(rep, gray)
+        t4 = time.perf_counter()
+        rep.timings_ms = {
+            "prepare": (t1 - t0) * 1e3,
+            "features": (t2 - t1) * 1e3,
+            "fit": (t3 - t2) * 1e3,
+            "fallback": (t4 - t3) * 1e3,
+        }
+        self._prev_gray = gray
+        return rep
+
+    def _accept(self, rep: FrameReport, fit: MotionFit) -> None:
+        rep.motion = np.asarray(fit.matrix, dtype=np.float64)
+        rep.n_inliers = fit.n_inliers
+        rep.rmse = float(fit.rmse)
+        self._recent.append(rep.motion)
+
+    def _fall_back(self, rep: FrameReport, gray: np.ndarray) -> None:
+        first = self.cfg.fit.fallback
+        if first == "direct":
+            fit = align_direct(self._prev_gray, gray, self.cfg.fit.model)
+            if fit:
+                full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
+                if _plausible(full, self.size, self.cfg.fit.max_shift):
+                    rep.status = FitStatus.DIRECT
+                    rep.motion = full
+                    rep.rmse = float(fit.rmse) / self.scale if np.isfinite(fit.rmse) else float("nan")
+                    self._recent.append(full)
+                    return
+                rep.reason += "; direct alignment implausible"
+            else:
+                rep.reason += f"; direct alignment failed: {fit.reason}"
+        if first in ("direct", "predict") and self._recent:
+            rep.status = FitStatus.PREDICTED
+            rep.motion = _predict(self._recent)
+            return
+        rep.status = FitStatus.IDENTITY
+        rep.motion = np.eye(3)
+
+
+def _plausible(m: np.ndarray, size: tuple[int, int], max_shift: float) -> bool:
+    if not np.all(np.isfinite(m)):
+        return False
+    w, h = size
+    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0, 1.0])
+    p = m @ c
+    if abs(p[2]) < 1e-9:
+        return False
+    shift = np.hypot(*(p[:2] / p[2] - c[:2]))
+    det = np.linalg.det(m[:2, :2])
+    return shift <= max_shift * np.hypot(w, h) and 0.25 < det < 4.0
+
+
+def _predict(recent) -> np.ndarray:
+    """Element-wise median of recent motions: the camera keeps doing what it did."""
+    m = np.median(np.stack(list(recent)), axis=0)
+    return m / m[2, 2]
