@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -84,7 +85,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
         re-smooth / re-render with the current settings.
     progress : callable, optional
         Called as ``progress(stage, done, total)``; stage is ``"analyze"`` or
-        ``"render"``.
+        ``"render"`` (two passes), or ``"stabilize"`` (one pass).
     config : Config, optional
         Full settings; when given, ``preset`` and ``options`` are ignored.
     **options
@@ -112,26 +113,33 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     t0 = time.perf_counter()
     with open_source(src) as source:
         size = (source.width, source.height)
-        total = source.frame_count
         info = {"source": str(src), "width": size[0], "height": size[1], "fps": source.fps,
-                "frames": total}
-        if from_transforms is not None:
-            reports = read_log(from_transforms).reports
-            if total is not None and abs(len(reports) - total) > 1:
-                raise InputError(f"transforms log {from_transforms} has {len(reports)} frames but {src} has {total}")
+                "frames": source.frame_count}
+        meta = dict(total=source.frame_count, fps=source.fps, time_base=source.time_base,
+                    audio=source.has_audio and cfg.render.keep_audio)
+        if from_transforms is None and _one_pass_lookahead(cfg) is not None:
+            reports, plan, n_out = _run_one_pass(source, src, dst, panels, cfg, size, meta, progress)
+            decode_errors = list(source.decode_errors)
         else:
-            reports = pipeline.analyze_frames(prefetch(source), cfg, size, progress=progress, total=total)
-        decode_errors = list(source.decode_errors)
-        audio = source.has_audio and cfg.render.keep_audio
-        fps, time_base = source.fps, source.time_base
-    if not reports:
-        raise InputError(f"{src} has no video frames")
-    motions = np.stack([r.motion for r in reports[1:]]) if len(reports) > 1 else np.zeros((0, 3, 3))
-    plan = pipeline.plan_path(motions, size, cfg)
-
-    n_out = _render(src, dst, panels, plan, cfg, size, fps, time_base, audio, progress, len(reports))
+            if from_transforms is not None:
+                reports = read_log(from_transforms).reports
+                total = meta["total"]
+                if total is not None and abs(len(reports) - total) > 1:
+                    raise InputError(f"transforms log {from_transforms} has {len(reports)} frames but {src} has {total}")
+            else:
+                reports = pipeline.analyze_frames(prefetch(source), cfg, size, progress=progress,
+                                                  total=meta["total"])
+            decode_errors = list(source.decode_errors)
+            if not reports:
+                raise InputError(f"{src} has no video frames")
+            motions = np.stack([r.motion for r in reports[1:]]) if len(reports) > 1 else np.zeros((0, 3, 3))
+            plan = pipeline.plan_path(motions, size, cfg)
+            with open_source(src) as again:
+                n_out = _render(again, dst, panels, pipeline.render_frames(prefetch(again), plan, cfg),
+                                cfg, size, meta, progress)
     seconds = time.perf_counter() - t0
     summary = pipeline.summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
+    summary["passes"] = 1 if (from_transforms is None and _one_pass_lookahead(cfg) is not None) else 2
     summary["frames_out"] = n_out
     summary["output"] = str(dst)
     if decode_errors:
@@ -146,25 +154,75 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     if plot is not None:
         from .viz import plot_trajectory
 
-        plot_trajectory(plan.trajectory, plan.smoothed, size, plot, fps=fps,
+        plot_trajectory(plan.trajectory, plan.smoothed, size, plot, fps=meta["fps"],
                         title=f"{Path(src).name}: raw vs smoothed ({cfg.smooth.method}, radius {cfg.smooth.radius})")
         outputs["plot"] = str(plot)
     summary["outputs"] = outputs
     return RunResult(summary, reports, plan, outputs, cfg)
 
 
-def _render(src, dst, panels, plan, cfg: Config, size, fps, time_base, audio, progress, total) -> int:
-    """Pass 2; returns frames written.  Both outputs are written atomically."""
+def _one_pass_lookahead(cfg: Config) -> int | None:
+    """Lookahead of a single-pass run that gives the same result as two passes, or None.
+
+    Window smoothers (finite ``lag``) need only ``lag`` future frames, so an
+    offline run buffers that many frames instead of decoding the file twice;
+    an explicit ``lookahead`` is a causal run.  Recursive or global smoothers
+    (kalman, l1) and whole-clip crop zooms need the two-pass path.
+    """
+    if cfg.render.border in ("crop", "adaptive"):
+        return None
+    if cfg.smooth.lookahead is not None:
+        return cfg.smooth.lookahead
+    from .smoothing import make_smoother
+
+    return make_smoother(cfg.smooth).lag
+
+
+def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress):
+    """Decode once: analyze, smooth with a bounded lookahead and render in one stream."""
+    lookahead = _one_pass_lookahead(cfg)
+    stab = pipeline.Stabilizer(replace(cfg, smooth=replace(cfg.smooth, lookahead=lookahead)))
+    pending: deque = deque()
+    C, S, W, Z = [], [], [], []
+
+    def stream():
+        for fr in prefetch(source):
+            pending.append(fr)
+            yield from stab.push(fr.image, fr.time)
+        yield from stab.flush()
+
+    def rendered():
+        for out in stream():
+            fr = pending.popleft()
+            C.append(out.trajectory)
+            S.append(out.smoothed)
+            W.append(out.correction)
+            Z.append(out.zoom)
+            yield fr, out.image
+
+    n_out = _render(source, dst, panels, rendered(), cfg, size, meta, progress, stage="stabilize")
+    if not stab.reports:
+        raise InputError(f"{src} has no video frames")
+    plan = pipeline.PathPlan(np.stack(C), np.stack(S), np.stack(W), np.asarray(Z, dtype=np.float64))
+    return stab.reports, plan, n_out
+
+
+def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stage="render") -> int:
+    """Encode ``(source_frame, stabilized_image)`` pairs; returns frames written.
+
+    Both outputs are written atomically: on any exception neither replaces an
+    existing file.
+    """
     from .viz import four_panel
 
     w, h = size
-    sink_kw = dict(width=w, height=h, fps=fps, time_base=time_base, codec=cfg.render.codec,
+    sink_kw = dict(width=w, height=h, fps=meta["fps"], time_base=meta["time_base"], codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset)
     n = 0
-    with open_source(src) as source, \
-            VideoSink(dst, audio_from=str(src) if audio else None, **sink_kw) as sink:
-        panel_sink = VideoSink(panels, codec="h264" if cfg.render.codec != "ffv1" else "ffv1",
-                               **{k: v for k, v in sink_kw.items() if k != "codec"}) if panels else None
+    audio_from = str(source.path) if meta["audio"] else None
+    with VideoSink(dst, audio_from=audio_from, **sink_kw) as sink:
+        panel_sink = VideoSink(panels, **dict(sink_kw, codec="ffv1" if cfg.render.codec == "ffv1" else "h264")) \
+            if panels else None
         try:
             def write(item):
                 fr, img = item
@@ -174,10 +232,10 @@ def _render(src, dst, panels, plan, cfg: Config, size, fps, time_base, audio, pr
 
             writer = BackgroundWriter(write, depth=6)
             try:
-                for fr, img in pipeline.render_frames(prefetch(source), plan, cfg):
-                    writer.submit((fr, img))
+                for item in frames:
+                    writer.submit(item)
                     n += 1
-                    progress("render", n, total)
+                    progress(stage, n, meta["total"])
             finally:
                 writer.close()
         except BaseException:

@@ -197,6 +197,9 @@ class StabilizedFrame:
     correction: np.ndarray
     report: FrameReport
     latency_frames: int = 0
+    trajectory: np.ndarray | None = None
+    smoothed: np.ndarray | None = None
+    zoom: float = 1.0
 
 
 class Stabilizer:
@@ -268,10 +271,12 @@ class Stabilizer:
             W = S @ np.linalg.inv(C)
             W = W / W[2, 2]
             border = self.cfg.render.border
+            zoom = 1.0
             if border in ("crop", "adaptive"):
                 need = float(required_zoom(W[None], self._size)[0])
-                self._zoom = min(self.cfg.render.max_zoom, max(need, 1.0 + 0.97 * (self._zoom - 1.0)))
+                self._zoom = zoom = min(self.cfg.render.max_zoom, max(need, 1.0 + 0.97 * (self._zoom - 1.0)))
                 W = zoom_matrix(self._zoom, self._size) @ W
             img = warp_frame(frame, W, _render_border(border))
-            out.append(StabilizedFrame(img, i, t, W, rep, latency_frames=self._count - 1 - i))
+            out.append(StabilizedFrame(img, i, t, W, rep, latency_frames=self._count - 1 - i,
+                                       trajectory=C, smoothed=S, zoom=zoom))
         return out

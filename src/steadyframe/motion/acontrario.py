@@ -27,7 +27,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import gammaln
 
 from .models import FailedEstimation, _points
 from .ransac import _sample_indices, adaptive_iterations
@@ -47,14 +46,24 @@ class AContrarioResult(NamedTuple):
     threshold: float
 
 
+def _log_factorials(n: int) -> np.ndarray:
+    """``ln(k!)`` for k = 0..n (exact sums of logs; no scipy import on the hot path)."""
+    out = np.zeros(n + 1)
+    if n > 0:
+        out[1:] = np.cumsum(np.log(np.arange(1, n + 1, dtype=np.float64)))
+    return out
+
+
 class _NFA:
     """Precomputed terms of log10 NFA for ``n`` pairs, sample size ``s``, area ``A``."""
 
     def __init__(self, n: int, s: int, area: float, min_residual: float):
         self.n, self.s = n, s
         k = np.arange(s + 1, n + 1, dtype=np.float64)
-        log_cnk = (gammaln(n + 1) - gammaln(k + 1) - gammaln(n - k + 1)) / _LN10
-        log_cks = (gammaln(k + 1) - gammaln(s + 1) - gammaln(k - s + 1)) / _LN10
+        lf = _log_factorials(n)
+        ki = k.astype(np.intp)
+        log_cnk = (lf[n] - lf[ki] - lf[n - ki]) / _LN10
+        log_cks = (lf[ki] - lf[s] - lf[ki - s]) / _LN10
         self.k = k
         self.base = math.log10(max(n - s, 1)) + log_cnk + log_cks
         self.ks = k - s

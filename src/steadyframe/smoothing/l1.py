@@ -46,8 +46,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from ..types import OptionError
 from ._base import SMOOTHERS, Smoother, as_path
@@ -60,7 +58,9 @@ _W = (10.0, 1.0, 100.0)
 _W0 = 0.05
 
 
-def _diff_matrix(n: int, order: int) -> sp.csr_matrix:
+def _diff_matrix(n: int, order: int):
+    import scipy.sparse as sp  # imported here: scipy.optimize is slow to import
+
     coef = {1: [-1.0, 1.0], 2: [1.0, -2.0, 1.0], 3: [-1.0, 3.0, -3.0, 1.0]}[order]
     m = n - order
     return sp.diags(coef, list(range(order + 1)), shape=(m, n), format="csr")
@@ -75,6 +75,9 @@ def _solve_chunk(c: np.ndarray, fixed: np.ndarray | None, weights=_W) -> np.ndar
     ``w_k * (u_k + v_k)``.  ``fixed`` pins the
     first values of ``p`` (seam with the previous chunk).
     """
+    import scipy.sparse as sp  # imported here: scipy.optimize is slow to import
+    from scipy.optimize import linprog
+
     n = c.shape[0]
     if n < 4:
         out = c.copy()
