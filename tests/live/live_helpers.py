@@ -1,0 +1,45 @@
+"""Shared helpers of the live tests: a simulated shaky camera and small HTTP utilities."""
+
+from __future__ import annotations
+
+import functools
+import json
+import urllib.error
+import urllib.request
+
+from steadyframe.bench.synth import SynthSpec, synthesize
+
+FPS = 30.0
+
+
+@functools.lru_cache(maxsize=4)
+def shaky(n_frames: int = 160, size=(320, 180), seed: int = 5):
+    """(clip, shaky frames, ideal frames) of a synthetic pan with high vibration, cached."""
+    clip = synthesize(SynthSpec(size=size, n_frames=n_frames, fps=FPS, path="pan", jitter="vibration",
+                                intensity="high", seed=seed))
+    return clip, list(clip.shaky_frames()), list(clip.ideal_frames())
+
+
+def get(url: str, timeout: float = 5.0, headers: dict | None = None):
+    """(status, body bytes, headers) of a GET; HTTP errors are returned, not raised."""
+    req = urllib.request.Request(url, headers=headers or {})
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            return r.status, r.read(), r.headers
+    except urllib.error.HTTPError as e:
+        return e.code, e.read(), e.headers
+
+
+def get_json(url: str, **kw):
+    status, body, _ = get(url, **kw)
+    return status, json.loads(body)
+
+
+def post_json(url: str, doc: dict, timeout: float = 5.0, headers: dict | None = None):
+    req = urllib.request.Request(url, data=json.dumps(doc).encode(), method="POST",
+                                 headers={"Content-Type": "application/json", **(headers or {})})
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
