@@ -121,3 +121,28 @@ def test_streaming_stabilizer_lags_by_lookahead_and_reduces_jitter(shaky_clip_lo
     before = residual_jitter(frames, ideal).rms_px
     after = residual_jitter([o.image for o in out], ideal).rms_px
     assert after < 0.5 * before, (before, after)
+
+
+@pytest.mark.parametrize("preset", ["mine", "uav", "handheld", "realtime"])
+def test_presets_run_and_lower_jitter(shaky_clip_lossless, tmp_path, preset):
+    out = tmp_path / "o.mkv"
+    res = sf.stabilize(shaky_clip_lossless["shaky"], out, preset=preset, codec="ffv1")
+    assert res.config.preset == preset
+    before = residual_jitter_files(shaky_clip_lossless["shaky"], shaky_clip_lossless["ideal"]).rms_px
+    after = residual_jitter_files(out, shaky_clip_lossless["ideal"]).rms_px
+    assert after < 0.6 * before, (preset, before, after)
+
+
+def test_one_pass_equals_two_pass(shaky_clip_lossless, tmp_path):
+    """A window smoother needs only `radius` future frames: one decode gives the two-pass result."""
+    from steadyframe.api import _one_pass_lookahead
+    from steadyframe.config import build_config
+    from steadyframe.pipeline import plan_path
+
+    cfg = build_config(radius=8)
+    assert _one_pass_lookahead(cfg) == 8
+    res = stabilize(shaky_clip_lossless["shaky"], tmp_path / "a.mkv", config=cfg)
+    assert res.summary["passes"] == 1
+    motions = np.stack([r.motion for r in res.reports[1:]])
+    two = plan_path(motions, shaky_clip_lossless["clip"].size, cfg)
+    np.testing.assert_allclose(res.plan.correction, two.correction, atol=1e-7)

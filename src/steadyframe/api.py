@@ -141,6 +141,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     summary = pipeline.summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
     summary["passes"] = 1 if (from_transforms is None and _one_pass_lookahead(cfg) is not None) else 2
     summary["frames_out"] = n_out
+    summary["size"] = f"{size[0]}x{size[1]}"
     summary["output"] = str(dst)
     if decode_errors:
         summary["decode_errors"] = decode_errors

@@ -1,0 +1,54 @@
+"""Stabilize the real shaky clips of ``../shared/data/real`` and tabulate what happened.
+
+Real footage has no ground truth, so the table reports what the run itself
+measures: frames in and out, end-to-end fps, mean inliers, frames that fell
+back (and how), the motion-intensity class, and the camera path's roughness
+(RMS second difference of the frame centre, px/frame^2) before and after.
+
+    .venv/bin/python benchmarks/real_clips.py [--data DIR] [--channel klt] [--preset default]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+from steadyframe.api import stabilize
+from steadyframe.types import SteadyframeError
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--preset", default="default")
+    args = ap.parse_args()
+    clips = sorted(args.data.glob("*.mp4"))
+    if not clips:
+        print(f"no clips in {args.data} (the shared data folder is absent here)")
+        return 0
+    print(f"preset {args.preset}, channel {args.channel or 'preset default'}\n")
+    print("| clip | size | frames in/out | fps | inliers | fell back | intensity | roughness in -> out |")
+    print("|---|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for clip in clips:
+            try:
+                r = stabilize(clip, Path(tmp) / "out.mp4", preset=args.preset, channel=args.channel)
+            except SteadyframeError as exc:
+                print(f"| {clip.name} | error: {exc} |")
+                continue
+            s = r.summary
+            fb = ", ".join(f"{k} {v}" for k, v in s["status_counts"].items() if k not in ("ok", "first")) or "-"
+            print(f"| {clip.name} | {s['size']} | {s['frames']}/{s['frames_out']} "
+                  f"| {s['fps']} | {s['mean_inliers']} | {s['fell_back']} ({fb}) | {s['motion_intensity']} "
+                  f"| {s['roughness_in_px']} -> {s['roughness_out_px']} |")
+            sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""Residual jitter left by each smoother and strength, with the estimator taken out.
+
+Feeds the *exact* inter-frame motions of synthetic clips (bench.synth) to the
+path planner, so the table isolates the smoother: the residual is the
+high-frequency misalignment between each corrected frame and its ideal frame
+(``bench.jitter.path_jitter``, cutoff 15 frames), in pixels.  This is what the
+default smoother and radius were chosen from.
+
+    .venv/bin/python benchmarks/smoothing.py            # 12 clips x 300 frames, ~1 min
+    .venv/bin/python benchmarks/smoothing.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+
+from steadyframe.bench.jitter import path_jitter
+from steadyframe.bench.synth import SynthSpec, synthesize
+from steadyframe.config import build_config
+from steadyframe.pipeline import plan_path
+
+CANDIDATES = [("gaussian", 15), ("gaussian", 20), ("gaussian", 30), ("gaussian", 45), ("gaussian", 60),
+              ("kalman", 10), ("kalman", 20), ("kalman-median", 20), ("average", 30), ("median", 30),
+              ("l1", 30)]
+
+
+def residual(clip, smoother: str, radius: int) -> float:
+    size = clip.size
+    plan = plan_path(clip.motions(), size, build_config(smoother=smoother, radius=radius))
+    shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
+    return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), size)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--quick", action="store_true", help="fewer clips and frames")
+    args = ap.parse_args()
+    n = 90 if args.quick else args.frames
+    jitters = ["vibration", "handheld"] if args.quick else ["vibration", "impacts", "handheld"]
+    clips = {}
+    for jit, inten, path in itertools.product(jitters, ["medium", "high"], ["static", "pan"]):
+        clips[f"{jit}/{inten}/{path}"] = synthesize(SynthSpec(n_frames=n, size=(640, 360), seed=1, jitter=jit,
+                                                              intensity=inten, path=path))
+    t0 = time.perf_counter()
+    table = {c: [residual(clip, *c) for clip in clips.values()] for c in CANDIDATES}
+    names = list(clips)
+    print(f"Residual jitter (px) with exact motions, 640x360, {n} frames per clip\n")
+    print("| smoother | radius | mean | median | " + " | ".join(names) + " |")
+    print("|---|---|---|---|" + "---|" * len(names))
+    for (sm, r), vals in table.items():
+        print(f"| {sm} | {r} | {np.mean(vals):.3f} | {np.median(vals):.3f} | "
+              + " | ".join(f"{v:.2f}" for v in vals) + " |")
+    print(f"\n({time.perf_counter() - t0:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
