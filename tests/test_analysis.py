@@ -103,3 +103,19 @@ def test_hard_frames_fall_back_without_crashing(photo, hard, channel):
         shift = np.hypot(*reps[2].motion[:2, 2])
         assert reps[2].fell_back or shift < 50
     assert reps[4].status == FitStatus.OK
+
+
+def test_blank_noisy_wall_never_yields_wild_motion():
+    """A featureless wall with sensor noise and vignetting (like the white-walls phone clip):
+    nothing may be 'aligned' into a zoom or a jump."""
+    rng = np.random.default_rng(5)
+    yy, xx = np.mgrid[0:H, 0:W]
+    vignette = 1.0 - 0.25 * (((xx - W / 2) / W) ** 2 + ((yy - H / 2) / H) ** 2)
+    an = MotionAnalyzer(build_config(), W, H)
+    for i in range(8):
+        img = np.clip(150 * vignette + rng.normal(0, 4, (H, W)), 0, 255).astype(np.uint8)
+        rep = an.analyze(np.dstack([img] * 3), i)
+        if i:
+            assert rep.status in (FitStatus.PREDICTED, FitStatus.IDENTITY), (i, rep.status, rep.reason)
+            assert abs(np.linalg.det(rep.motion[:2, :2]) - 1) < 1e-6
+            assert np.hypot(*rep.motion[:2, 2]) < 1e-6

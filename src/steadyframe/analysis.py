@@ -27,11 +27,15 @@ __all__ = ["MotionAnalyzer", "prepare_gray", "analysis_scale"]
 log = logging.getLogger(__name__)
 
 
-def analysis_scale(width: int, cfg: AnalysisConfig) -> float:
-    """The analysis scale for frames ``width`` pixels wide (never upscales)."""
+def analysis_scale(width: int, cfg: AnalysisConfig, height: int | None = None) -> float:
+    """The analysis scale for ``width`` x ``height`` frames (never upscales).
+
+    ``cfg.target_width`` applies to the longer side, so a portrait phone clip
+    is analysed at the same resolution as the same clip in landscape.
+    """
     if cfg.scale > 0:
         return float(cfg.scale)
-    return min(1.0, cfg.target_width / float(width))
+    return min(1.0, cfg.target_width / float(max(width, height or 0)))
 
 
 class _Preprocessor:
@@ -39,7 +43,7 @@ class _Preprocessor:
 
     def __init__(self, cfg: AnalysisConfig, width: int, height: int):
         self.cfg = cfg
-        self.scale = analysis_scale(width, cfg)
+        self.scale = analysis_scale(width, cfg, height)
         self.size = (max(16, int(round(width * self.scale))), max(16, int(round(height * self.scale))))
         self.scale = self.size[0] / float(width)
         self._clahe = cv2.createCLAHE(clipLimit=cfg.clahe_clip, tileGridSize=(8, 8)) if cfg.clahe else None
@@ -151,7 +155,8 @@ class MotionAnalyzer:
     def _fall_back(self, rep: FrameReport, gray: np.ndarray) -> None:
         first = self.cfg.fit.fallback
         if first == "direct":
-            fit = align_direct(self._prev_gray, gray, self.cfg.fit.model)
+            # a fallback must stay cheap: a reduced copy and a short ECC
+            fit = align_direct(self._prev_gray, gray, self.cfg.fit.model, max_side=256, max_iterations=30)
             if fit:
                 full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
                 if _plausible(full, self.size, self.cfg.fit.max_shift):
@@ -181,7 +186,8 @@ def _plausible(m: np.ndarray, size: tuple[int, int], max_shift: float) -> bool:
         return False
     shift = np.hypot(*(p[:2] / p[2] - c[:2]))
     det = np.linalg.det(m[:2, :2])
-    return shift <= max_shift * np.hypot(w, h) and 0.25 < det < 4.0
+    # no camera zooms by more than 25 % between two frames
+    return shift <= max_shift * np.hypot(w, h) and 0.64 < det < 1.5625
 
 
 def _predict(recent) -> np.ndarray:

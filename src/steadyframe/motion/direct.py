@@ -37,10 +37,15 @@ ECC_MOTION = {
     "homography": cv2.MOTION_HOMOGRAPHY,
 }
 
-#: Images whose intensity standard deviation is below this are "uniform".
-MIN_STD = 1e-3
-#: ECC correlation below this is a failed alignment.
-MIN_CORRELATION = 0.3
+#: Images whose intensity standard deviation, after a Gaussian blur of sigma 2
+#: (sensor noise removed), is below this many grey levels are "uniform": a
+#: blank wall or a lens cap gives ECC nothing but vignetting and noise to fit.
+MIN_STD = 2.0
+#: ECC correlation below this is a failed alignment (a cut, or no texture).
+MIN_CORRELATION = 0.6
+#: Direct alignment runs on a copy whose longer side is at most this (pixels);
+#: the result is scaled back.  Keeps a fallback frame to a few milliseconds.
+MAX_SIDE = 512
 
 
 def _gray32(img) -> np.ndarray | None:
@@ -55,8 +60,27 @@ def _gray32(img) -> np.ndarray | None:
     return a
 
 
+def _reduce(a: np.ndarray, max_side: int) -> tuple[np.ndarray, float]:
+    """``a`` halved until its longer side is <= max_side, and the total factor."""
+    f = 1.0
+    while max(a.shape) > max_side and min(a.shape) >= 32:
+        a = cv2.pyrDown(a)
+        f *= 0.5
+    return a, f
+
+
+def _unscale(W: np.ndarray, f: float) -> np.ndarray:
+    """Motion at full size from motion ``W`` found on images scaled by ``f``."""
+    if f == 1.0:
+        return W
+    off = 0.5 * f - 0.5
+    S = np.array([[f, 0.0, off], [0.0, f, off], [0.0, 0.0, 1.0]])
+    M = np.linalg.inv(S) @ W @ S
+    return M / M[2, 2]
+
+
 def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
-                 eps: float = 1e-6, gauss_filter: int = 5) -> MotionFit:
+                 eps: float = 1e-6, gauss_filter: int = 5, max_side: int = MAX_SIDE) -> MotionFit:
     """Align ``gray`` to ``prev_gray`` directly; see the module docstring.
 
     Parameters
@@ -68,6 +92,9 @@ def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
         (unknown names raise OptionError).
     max_iterations : int
         ECC iteration cap (``eps`` is its correlation-increment tolerance).
+    max_side : int
+        The images are halved until their longer side is at most this; the
+        motion is returned at the input's scale.
 
     Returns
     -------
@@ -89,13 +116,16 @@ def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
         return fail("direct alignment needs 2-D gray images")
     if a.shape != b.shape:
         return fail(f"direct alignment: frame shapes differ {a.shape} vs {b.shape}")
-    h, w = a.shape
-    if h < 8 or w < 8:
-        return fail(f"direct alignment: frame too small ({w}x{h})")
+    if min(a.shape) < 8:
+        return fail(f"direct alignment: frame too small ({a.shape[1]}x{a.shape[0]})")
     if not (np.isfinite(a).all() and np.isfinite(b).all()):
         return fail("direct alignment: non-finite pixels")
-    if float(a.std()) < MIN_STD or float(b.std()) < MIN_STD:
-        return fail("direct alignment: uniform image")
+    a, f = _reduce(a, max_side)
+    b, _ = _reduce(b, max_side)
+    h, w = a.shape
+    texture = min(float(cv2.GaussianBlur(x, (0, 0), 2.0).std()) for x in (a, b))
+    if texture < MIN_STD:
+        return fail(f"direct alignment: uniform image (contrast {texture:.1f} < {MIN_STD} grey levels)")
 
     try:
         win = cv2.createHanningWindow((w, h), cv2.CV_32F)
@@ -133,7 +163,7 @@ def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
         W = sim.matrix.copy()
     else:
         W = cls(matrix=W).matrix.copy()
-    return MotionFit(W, empty, "", float("nan"))
+    return MotionFit(_unscale(W, f), empty, "", float("nan"))
 
 
 def _short(exc: Exception) -> str:
