@@ -129,6 +129,10 @@ class MotionAnalyzer:
         rep.n_matches = len(corr)
         full = corr.scaled(1.0 / self.scale)
         fit = fit_motion(full.src, full.dst, self.cfg.fit, rng=self._rng, frame_size=self.size)
+        ratio = self.cfg.fit.min_inlier_ratio
+        if fit and fit.n_inliers < ratio * len(full):
+            fit = MotionFit.failed(f"too few inliers: {fit.n_inliers} of {len(full)} "
+                                   f"({100 * fit.n_inliers / len(full):.0f} % < {100 * ratio:.0f} %)", len(full))
         t3 = time.perf_counter()
         if fit:
             rep.status = FitStatus.OK
