@@ -43,7 +43,7 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--estimator", choices=estimators, help="robust estimator (default: ransac)")
     g.add_argument("--smoother", choices=smoothers, help="path smoother (default: gaussian)")
     g.add_argument("--strength", "--radius", dest="radius", type=int, metavar="FRAMES",
-                   help="smoothing radius in frames (default: 15)")
+                   help="smoothing radius in frames (default: 30)")
     g.add_argument("--lookahead", type=int, metavar="FRAMES",
                    help="smooth causally with this many future frames (default: whole clip)")
     g.add_argument("--border", choices=["black", "replicate", "reflect", "crop", "adaptive"],
@@ -164,6 +164,11 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+#: modules that add subcommands: each defines ``add_parsers(subparsers)`` and sets
+#: ``func`` on its parsers; errors are SteadyframeError subclasses, as here.
+_COMMAND_MODULES: tuple[str, ...] = ("._cli_measure", "._cli_live", "._cli_bench")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -185,6 +190,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", action="store_true", help="print the result as one JSON document")
     d.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_demo)
+
+    # further command groups live in their own modules, each with add_parsers(sub)
+    import importlib
+
+    for mod in _COMMAND_MODULES:
+        importlib.import_module(mod, __package__).add_parsers(sub)
     return parser
 
 

@@ -43,7 +43,7 @@ class AnalysisConfig:
 
     scale : float
         Analysis width / full width, in (0, 1]; ``0`` picks a scale so that the
-        analysis frame is about ``target_width`` pixels wide.
+        analysis frame's longer side is about ``target_width`` pixels.
     denoise : {"none", "gaussian", "median", "bilateral"}
     clahe : bool
         Contrast-limited adaptive histogram equalization before detection (low light).
@@ -85,6 +85,38 @@ class ChannelConfig:
         Re-detect corners when fewer tracks survive.
     klt_fb_threshold : float
         Forward-backward error limit, analysis pixels.
+    border : int
+        Border keypoint removal radius ``b`` (seed 000 §2.3 (1)), analysis
+        pixels: keypoints closer than ``b`` to the frame edge are dropped by
+        the descriptor channels (0 disables; KLT's corner mask keeps its own
+        8 px margin).
+    top_k : int
+        Top-K selection (seed 000 §2.3 (2)): after border removal keep only the
+        K highest-scoring keypoints, then spread as ``spread`` says (0 = off).
+    nms : {"none", "fixed", "adaptive"}
+        Non-maximum suppression of the detector's candidates before border
+        removal (seed 000 §2.3 (3)): ``fixed`` drops a keypoint with a stronger
+        one within Chebyshev distance ``nms_radius``; ``adaptive`` scales that
+        radius per keypoint by the local texture and brightness and applies a
+        dynamic score threshold (:func:`steadyframe.keypoints.nms_adaptive`).
+    nms_radius : float
+        Base NMS radius, analysis pixels.
+    nms_threshold : float
+        Dynamic threshold of adaptive NMS, as a fraction of the median
+        candidate score (scaled down in low-texture regions); 0 disables.
+    weights : str
+        ``superpoint`` only: a state-dict file (MagicLeap ``superpoint_v1.pth``
+        layout or one written by ``steadyframe.features.superpoint.train``);
+        empty uses the weights shipped with steadyframe.
+    hybrid_interval : int
+        ``superpoint`` only: when > 0, run the network on a keyframe every N
+        frames and track its keypoints with KLT in between, re-anchoring early
+        when tracking degrades (0 runs the network on every frame).
+    deep_threshold : float
+        ``superpoint`` only: heatmap probability a candidate keypoint must reach.
+    deep_width : int
+        ``superpoint`` only: when > 0, the network sees the analysis frame
+        downscaled to at most this width (keypoints are mapped back).
     """
 
     name: str = "klt"
@@ -101,8 +133,29 @@ class ChannelConfig:
     klt_levels: int = 3
     quality: float = 0.01
     min_distance: int = 8
+    border: int = 8
+    top_k: int = 0
+    nms: str = "none"
+    nms_radius: float = 4.0
+    nms_threshold: float = 0.1
+    weights: str = ""
+    hybrid_interval: int = 0
+    deep_threshold: float = 0.015
+    deep_width: int = 0
 
     def __post_init__(self):
+        _check(not isinstance(self.border, bool) and isinstance(self.border, (int, float))
+               and int(self.border) == self.border and 0 <= self.border <= 1000,
+               f"border radius must be an integer 0..1000 px, got {self.border!r}")
+        _check(not isinstance(self.top_k, bool) and isinstance(self.top_k, (int, float))
+               and int(self.top_k) == self.top_k and 0 <= self.top_k <= 100_000,
+               f"top-k must be an integer 0..100000 (0 = off), got {self.top_k!r}")
+        _one_of(self.nms, {"none", "fixed", "adaptive"}, "NMS mode")
+        _check(isinstance(self.nms_radius, (int, float)) and not isinstance(self.nms_radius, bool)
+               and 0 < self.nms_radius <= 200, f"NMS radius must be in (0, 200] px, got {self.nms_radius!r}")
+        _check(isinstance(self.nms_threshold, (int, float)) and not isinstance(self.nms_threshold, bool)
+               and 0 <= self.nms_threshold <= 1,
+               f"NMS threshold must be in [0, 1], got {self.nms_threshold!r}")
         _check(8 <= self.max_keypoints <= 100_000, f"max keypoints must be 8..100000, got {self.max_keypoints}")
         _one_of(self.spread, {"grid", "anms", "none"}, "keypoint spread")
         _one_of(self.matcher, {"bf", "flann"}, "matcher")
@@ -111,6 +164,15 @@ class ChannelConfig:
         _check(len(self.grid) == 2 and min(self.grid) >= 1, f"grid must be two positive ints, got {self.grid}")
         _check(self.klt_fb_threshold > 0, "KLT forward-backward threshold must be > 0")
         _check(self.klt_window >= 5 and self.klt_levels >= 0, "KLT window must be >= 5 and levels >= 0")
+        _check(isinstance(self.weights, str), f"weights must be a file path, got {self.weights!r}")
+        _check(not isinstance(self.hybrid_interval, bool) and isinstance(self.hybrid_interval, int)
+               and 0 <= self.hybrid_interval <= 10_000,
+               f"hybrid interval must be an integer 0..10000 frames (0 = off), got {self.hybrid_interval!r}")
+        _check(isinstance(self.deep_threshold, (int, float)) and 0 < self.deep_threshold < 1,
+               f"deep threshold must be in (0, 1), got {self.deep_threshold!r}")
+        _check(not isinstance(self.deep_width, bool) and isinstance(self.deep_width, int)
+               and (self.deep_width == 0 or 32 <= self.deep_width <= 8192),
+               f"deep width must be 0 (off) or 32..8192 px, got {self.deep_width!r}")
 
 
 @dataclass(frozen=True)
@@ -123,6 +185,9 @@ class FitConfig:
         Inlier threshold in full-frame pixels (ignored by ``acontrario``).
     min_inliers : int
         Fewer inliers than this is a failed fit.
+    min_inlier_ratio : float
+        A fit supported by less than this fraction of the correspondences is a
+        failed fit (a consensus found in noise, or a moving object taking over).
     reject_moving : float
         Drop correspondences whose displacement departs from the dominant one by
         more than this many pixels before fitting (seed 003); 0 disables.
@@ -138,6 +203,7 @@ class FitConfig:
     estimator: str = "ransac"
     threshold: float = 2.0
     min_inliers: int = 12
+    min_inlier_ratio: float = 0.25
     iterations: int = 500
     confidence: float = 0.995
     reject_moving: float = 0.0
@@ -150,6 +216,7 @@ class FitConfig:
         _one_of(self.fallback, {"direct", "predict", "identity"}, "fallback")
         _check(0 < self.threshold <= 100, f"inlier threshold must be in (0, 100] px, got {self.threshold}")
         _check(self.min_inliers >= 2, f"min inliers must be >= 2, got {self.min_inliers}")
+        _check(0 <= self.min_inlier_ratio < 1, f"min inlier ratio must be in [0, 1), got {self.min_inlier_ratio}")
         _check(1 <= self.iterations <= 100_000, f"iterations must be 1..100000, got {self.iterations}")
         _check(0 < self.confidence < 1, f"confidence must be in (0, 1), got {self.confidence}")
         _check(self.reject_moving >= 0, "moving-object threshold must be >= 0")
@@ -170,7 +237,7 @@ class SmoothConfig:
     """
 
     method: str = "gaussian"
-    radius: int = 15
+    radius: int = 30
     lookahead: int | None = None
 
     def __post_init__(self):
@@ -234,6 +301,9 @@ class Config:
 
 
 # --- presets named after users ------------------------------------------------
+# Smoothing strengths come from benchmarks/smoothing.py: a Gaussian of radius 30
+# leaves the least jitter on vibration and impacts (tracks, motors, falling
+# rock); slow handheld drift (0.5-4 Hz) needs radius 60.
 
 PRESETS: dict[str, Config] = {
     "default": Config(),
@@ -242,7 +312,7 @@ PRESETS: dict[str, Config] = {
         analysis=AnalysisConfig(clahe=True, denoise="bilateral"),
         channel=ChannelConfig(name="klt", quality=0.003, min_distance=6, klt_min_tracks=80),
         fit=FitConfig(model="similarity", min_inliers=8, threshold=3.0),
-        smooth=SmoothConfig(method="kalman-median", radius=10),
+        smooth=SmoothConfig(method="gaussian", radius=30),
         render=RenderConfig(border="replicate"),
         preset="mine",
     ),
@@ -250,7 +320,7 @@ PRESETS: dict[str, Config] = {
     "uav": Config(
         channel=ChannelConfig(name="klt"),
         fit=FitConfig(model="similarity", reject_moving=8.0),
-        smooth=SmoothConfig(method="gaussian", radius=20),
+        smooth=SmoothConfig(method="gaussian", radius=30),
         render=RenderConfig(border="crop"),
         preset="uav",
     ),
@@ -258,7 +328,7 @@ PRESETS: dict[str, Config] = {
     "handheld": Config(
         channel=ChannelConfig(name="klt"),
         fit=FitConfig(model="similarity"),
-        smooth=SmoothConfig(method="gaussian", radius=25),
+        smooth=SmoothConfig(method="gaussian", radius=60),
         render=RenderConfig(border="adaptive"),
         preset="handheld",
     ),

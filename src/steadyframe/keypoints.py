@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["spread_grid", "anms", "remove_border", "top_k", "cell_index"]
+__all__ = ["spread_grid", "anms", "remove_border", "top_k", "cell_index", "nms_fixed", "nms_adaptive",
+           "local_texture"]
 
 _EMPTY = np.zeros(0, np.intp)
 
@@ -206,3 +207,118 @@ def _suppression_radius(xy: np.ndarray, s: np.ndarray, robust: float) -> np.ndar
         r_any = np.where(np.arange(m)[None, :] < pi[:, None], d2, np.inf).min(axis=1)
         radius[ii] = np.sqrt(np.where(np.isfinite(r_rob), r_rob, r_any))
     return radius
+
+
+# --------------------------------------------------------------------------- NMS (seed 000 §2.3 (3))
+
+
+def _suppressed(xy: np.ndarray, s: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Mask of points with a stronger point within Chebyshev distance ``radius[i]`` of them.
+
+    "Stronger": higher score, ties broken by lower index.  Every point is
+    compared against all others (not only the kept ones), as a dense
+    score-map NMS compares a pixel with its whole neighbourhood.
+    """
+    from scipy.spatial import cKDTree
+
+    n = xy.shape[0]
+    out = np.zeros(n, bool)
+    if n < 2:
+        return out
+    rmax = float(np.max(radius))
+    if not rmax > 0:
+        return out
+    pairs = cKDTree(xy).query_pairs(rmax, p=np.inf, output_type="ndarray")
+    if pairs.size == 0:
+        return out
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = np.abs(xy[i] - xy[j]).max(axis=1)
+    i_weaker = (s[i] < s[j]) | ((s[i] == s[j]) & (i > j))
+    weak, strong = np.where(i_weaker, i, j), np.where(i_weaker, j, i)
+    hit = d <= radius[weak]
+    out[weak[hit]] = True
+    return out
+
+
+def nms_fixed(xy, scores, radius: float) -> np.ndarray:
+    """Indices (best first) of the points that are the strongest within Chebyshev ``radius``.
+
+    >>> xy = np.array([[0, 0], [2, 1], [10, 10], [13, 10]], float)
+    >>> nms_fixed(xy, np.array([1.0, 2.0, 3.0, 1.0]), 3).tolist()
+    [2, 1]
+    """
+    xy, s = _prep(xy, scores)
+    if xy.shape[0] == 0:
+        return _EMPTY.copy()
+    keep = np.flatnonzero(~_suppressed(xy, s, np.full(xy.shape[0], float(radius))))
+    return keep[np.lexsort((keep, -s[keep]))].astype(np.intp)
+
+
+def local_texture(gray: np.ndarray, xy, window: int = 15) -> tuple[np.ndarray, np.ndarray]:
+    """(texture, brightness) at each point: local grey standard deviation and mean
+    over a ``window`` x ``window`` box of the 2-D image ``gray``."""
+    import cv2
+
+    g = np.asarray(gray, np.float32)
+    mean = cv2.boxFilter(g, -1, (window, window), borderType=cv2.BORDER_REFLECT)
+    sq = cv2.boxFilter(g * g, -1, (window, window), borderType=cv2.BORDER_REFLECT)
+    std = np.sqrt(np.maximum(sq - mean * mean, 0.0))
+    xy, _ = _prep(xy)
+    h, w = g.shape
+    ix = np.clip(np.rint(xy[:, 0]).astype(np.intp), 0, w - 1)
+    iy = np.clip(np.rint(xy[:, 1]).astype(np.intp), 0, h - 1)
+    return std[iy, ix].astype(np.float64), mean[iy, ix].astype(np.float64)
+
+
+def nms_adaptive(xy, scores, radius: float = 4.0, *, gray=None, texture=None, brightness=None,
+                 threshold: float = 0.1, min_factor: float = 0.5, max_factor: float = 2.0) -> np.ndarray:
+    """Adaptive-radius NMS with a dynamic score threshold (seed 000 §2.3 (3)).
+
+    Each candidate ``i`` gets its own Chebyshev radius
+    ``r_i = radius * clip(sqrt(t_i / median(t)) * (b_i / median(b)) ** 0.25, min_factor, max_factor)``
+    where ``t`` is the local texture and ``b`` the local brightness: dense
+    detections in textured, bright regions are thinned harder, while
+    low-texture (and dark) regions keep closer keypoints.  It is kept when no
+    stronger candidate lies within ``r_i`` and its score reaches the dynamic
+    threshold ``tau_i = threshold * median(score) * clip(t_i / median(t), 0.25, 1)``
+    (weak responses are removed, less strictly where texture is scarce).
+
+    Texture and brightness come from ``gray`` (:func:`local_texture`:
+    local standard deviation and mean, 15 px box) or are given directly;
+    without either, texture is the local candidate density (neighbours within
+    ``4 * radius``) and brightness is not used.  Returns indices, best first.
+
+    >>> rng = np.random.default_rng(3)
+    >>> # a dense textured cluster and a sparse area
+    >>> xy = np.vstack([rng.uniform(0, 20, (200, 2)), rng.uniform(40, 100, (20, 2))])
+    >>> s = rng.uniform(1, 2, 220)
+    >>> tex = np.r_[np.full(200, 40.0), np.full(20, 5.0)]
+    >>> idx = nms_adaptive(xy, s, 3, texture=tex)
+    >>> bool((idx >= 200).sum() >= 19), bool((idx < 200).sum() < 60)
+    (True, True)
+    """
+    xy, s = _prep(xy, scores)
+    n = xy.shape[0]
+    if n == 0:
+        return _EMPTY.copy()
+    if texture is None and gray is not None:
+        texture, b = local_texture(gray, xy)
+        brightness = b if brightness is None else brightness
+    if texture is None:
+        from scipy.spatial import cKDTree
+
+        counts = cKDTree(xy).query_ball_point(xy, 4.0 * float(radius), p=np.inf, return_length=True)
+        texture = np.asarray(counts, np.float64)
+    t = np.asarray(texture, np.float64).reshape(-1)
+    tn = t / max(float(np.median(t)), 1e-9)
+    f = np.sqrt(np.maximum(tn, 0.0))
+    if brightness is not None:
+        b = np.asarray(brightness, np.float64).reshape(-1)
+        f = f * (np.maximum(b, 1e-3) / max(float(np.median(b)), 1e-3)) ** 0.25
+    r = float(radius) * np.clip(f, min_factor, max_factor)
+    keep = ~_suppressed(xy, s, r)
+    if threshold > 0:
+        tau = float(threshold) * float(np.median(s)) * np.clip(tn, 0.25, 1.0)
+        keep &= s >= tau
+    idx = np.flatnonzero(keep)
+    return idx[np.lexsort((idx, -s[idx]))].astype(np.intp)

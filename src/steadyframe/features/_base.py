@@ -9,7 +9,7 @@ import numpy as np
 
 from .._registry import Registry
 from ..config import ChannelConfig
-from ..keypoints import anms, remove_border, spread_grid, top_k
+from ..keypoints import anms, nms_adaptive, nms_fixed, remove_border, spread_grid, top_k
 from ..matching import match
 from ..types import Correspondences, Features
 
@@ -54,15 +54,32 @@ def as_gray(gray) -> np.ndarray:
 
 
 def select_keypoints(xy: np.ndarray, scores: np.ndarray, image_size, cfg: ChannelConfig,
-                     k: int | None = None, border: float = BORDER) -> np.ndarray:
-    """Indices of the keypoints to keep: border removal, then ``cfg.spread``.
+                     k: int | None = None, border: float | None = None, gray: np.ndarray | None = None
+                     ) -> np.ndarray:
+    """Indices of the keypoints to keep, in seed 000's order: NMS (``cfg.nms``),
+    border removal (radius ``border``, default ``cfg.border``), Top-K
+    (``cfg.top_k``), then ``cfg.spread`` down to ``k``.
 
-    ``image_size`` is ``(width, height)``; ``k`` defaults to ``cfg.max_keypoints``.
+    ``image_size`` is ``(width, height)``; ``k`` defaults to ``cfg.max_keypoints``;
+    ``gray`` (the analysis frame) gives adaptive NMS its local texture and
+    brightness (without it, candidate density stands in for texture).
     """
     k = cfg.max_keypoints if k is None else k
-    idx = np.flatnonzero(remove_border(xy, image_size, border))
+    border = cfg.border if border is None else border
+    idx = np.arange(len(xy), dtype=np.intp)
+    nms = getattr(cfg, "nms", "none")
+    if nms != "none" and idx.size:
+        if nms == "fixed":
+            idx = nms_fixed(xy, scores, cfg.nms_radius)
+        else:
+            idx = nms_adaptive(xy, scores, cfg.nms_radius, gray=gray, threshold=cfg.nms_threshold)
+        idx = np.sort(idx)
+    idx = idx[remove_border(xy[idx], image_size, border)]
     if idx.size == 0:
         return idx.astype(np.intp)
+    if getattr(cfg, "top_k", 0) > 0:
+        idx = np.sort(idx[top_k(scores[idx], cfg.top_k)])
+        k = min(k, int(cfg.top_k))
     pxy, ps = xy[idx], scores[idx]
     if cfg.spread == "grid":
         sel = spread_grid(pxy, ps, image_size, cfg.grid, k)

@@ -46,7 +46,7 @@ class OrbChannel(FeatureChannel):
             return self._empty_features()
         xy, s = keypoints_to_arrays(kps)
         h, w = gray.shape
-        idx = select_keypoints(xy, s, (w, h), self.cfg)
+        idx = select_keypoints(xy, s, (w, h), self.cfg, gray=gray)
         if idx.size == 0:
             return self._empty_features()
         kps, desc = self._orb.compute(gray, [kps[i] for i in idx])
