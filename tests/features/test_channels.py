@@ -147,7 +147,7 @@ def test_grid_spread_spreads(photo):
 
 def test_unknown_channel_lists_names():
     with pytest.raises(OptionError) as exc:
-        make_channel(ChannelConfig(name="superpoint"))
+        make_channel(ChannelConfig(name="nope"))
     for n in NAMES:
         assert n in str(exc.value)
     assert set(NAMES) <= set(CHANNELS.names())

@@ -22,6 +22,7 @@ from .akaze import AkazeChannel, akaze_factory
 from .klt import KltChannel
 from .orb import OrbChannel
 from .sift import SiftChannel
+from .superpoint import SuperPointChannel  # noqa: F401  (torch imported on construction)
 
 __all__ = [
     "CHANNELS",

@@ -1,0 +1,214 @@
+"""SuperPoint beside ORB / SIFT / AKAZE / KLT: repeatability, homography accuracy, speed.
+
+    nice -n 19 .venv/bin/python benchmarks/superpoint.py [--weights FILE] [--threads 1] [--json out.json]
+
+1. **Held-out warped pairs**: each photograph in
+   ``steadyframe.features.superpoint.train.TEST_PHOTOS`` (never used in training)
+   is resized to ``--size`` (default 320x240) and warped by ``--pairs`` random
+   homographies (rotation <= 10 deg, scale 0.9-1.1, mild perspective, shift <= 5 %,
+   seed 1234; training uses other photographs).  Per channel:
+
+   * *repeatability* (SuperPoint paper): keypoints of each image mapped into
+     the other by the true homography; the fraction (inside the other image)
+     with a keypoint of the other image within 3 px, averaged both ways.
+     ``max_keypoints=500`` for every channel; KLT's Shi-Tomasi corners are its
+     keypoints.
+   * *homography accuracy*: the channel's correspondences (``pair``; KLT tracks),
+     ``cv2.findHomography`` RANSAC (3 px), mean error of the four image corners;
+     the fraction of pairs under 1 / 3 / 5 px and the median error.
+
+2. **Speed at 640x480**: 40 frames of a held-out photo with random shake, each
+   prepared as the pipeline does (grey, analysis width 480, Gaussian denoise),
+   then ``channel.step``; ms per frame for preparation, the channel and the
+   robust fit (affine RANSAC), and fps of the three together.  SuperPoint plain
+   (analysis width, and ``deep_width`` 320 / 240) and hybrid (keyframe every
+   ``--interval`` frames), PyTorch CPU with ``--threads`` threads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import cv2
+import numpy as np
+
+
+def _homography(rng, w, h):
+    from steadyframe.features.superpoint.train import random_homography
+
+    return random_homography(rng, h, w, max_angle=10.0, scale=(0.9, 1.1), persp=0.04, shift=0.05)
+
+
+def _warp_pts(H, p):
+    if len(p) == 0:
+        return np.zeros((0, 2))
+    q = np.c_[p, np.ones(len(p))] @ H.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def _keypoints(ch, g):
+    if ch.name == "klt":
+        from steadyframe.features.klt import _NO_POINTS
+
+        return ch._detect(g, _NO_POINTS, ch.cfg.max_keypoints)
+    return ch.detect(g).xy
+
+
+def _repeat(pa, pb, H, w, h, eps=3.0):
+    def one(p, q, M):
+        if len(p) == 0 or len(q) == 0:
+            return 0.0
+        pw = _warp_pts(M, p)
+        inside = (pw[:, 0] >= 0) & (pw[:, 0] <= w - 1) & (pw[:, 1] >= 0) & (pw[:, 1] <= h - 1)
+        pw = pw[inside]
+        if len(pw) == 0:
+            return 0.0
+        d = np.sqrt(((pw[:, None, :] - q[None, :, :]) ** 2).sum(-1)).min(1)
+        return float((d <= eps).mean())
+
+    return 0.5 * (one(pa, pb, H) + one(pb, pa, np.linalg.inv(H)))
+
+
+def _corner_error(Hest, H, w, h):
+    if Hest is None:
+        return float("inf")
+    c = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], np.float64)
+    return float(np.linalg.norm(_warp_pts(Hest, c) - _warp_pts(H, c), axis=1).mean())
+
+
+def _channel(name, args, **kw):
+    from steadyframe.config import ChannelConfig
+    from steadyframe.features import make_channel
+
+    extra = {}
+    if name == "superpoint":
+        extra = dict(nms=args.nms, weights=args.weights or "")
+    return make_channel(ChannelConfig(name=name, **{**extra, **kw}))
+
+
+def bench_pairs(args, names):
+    from steadyframe.bench.photos import load_photo
+    from steadyframe.features.superpoint.train import TEST_PHOTOS
+
+    w, h = args.size
+    rng = np.random.default_rng(1234)
+    pairs = []
+    for photo in TEST_PHOTOS:
+        g = cv2.resize(cv2.cvtColor(load_photo(photo), cv2.COLOR_BGR2GRAY), (w, h), interpolation=cv2.INTER_AREA)
+        for _ in range(args.pairs):
+            H = _homography(rng, w, h)
+            g2 = cv2.warpPerspective(g, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
+            pairs.append((photo, g, g2, H))
+    out = {}
+    for name in names:
+        label, name, kw = name if isinstance(name, tuple) else (name, name, {})
+        ch = _channel(name, args, max_keypoints=500, **kw)
+        rep, err = [], []
+        for photo, g, g2, H in pairs:
+            rep.append(_repeat(_keypoints(ch, g), _keypoints(ch, g2), H, w, h))
+            c = ch.pair(g, g2)
+            Hest = None
+            if len(c) >= 8:
+                Hest, _ = cv2.findHomography(c.src, c.dst, cv2.RANSAC, 3.0)
+            err.append(_corner_error(Hest, H, w, h))
+        e = np.array(err)
+        out[label] = {"repeatability": float(np.mean(rep)), "median_corner_err": float(np.median(e)),
+                     **{f"acc@{t}px": float((e <= t).mean()) for t in (1, 3, 5)}, "pairs": len(pairs)}
+        r = out[label]
+        print(f"  {label:30s} rep {r['repeatability']:.3f}  acc@1 {r['acc@1px']:.2f}  "
+              f"acc@3 {r['acc@3px']:.2f}  acc@5 {r['acc@5px']:.2f}  "
+              f"median {r['median_corner_err']:.2f} px", flush=True)
+    return out
+
+
+def bench_speed(args, modes):
+    from steadyframe.analysis import prepare_gray
+    from steadyframe.bench.photos import load_photo
+    from steadyframe.config import AnalysisConfig
+
+    rng = np.random.default_rng(7)
+    base = cv2.resize(load_photo("coffee"), (700, 530), interpolation=cv2.INTER_AREA)
+    frames = []
+    for i in range(args.frames):
+        m = cv2.getRotationMatrix2D((350, 265), float(rng.normal(0, 0.5)), 1.0)
+        m[:, 2] += rng.normal(0, 3, 2) - (30, 25)
+        frames.append(cv2.warpAffine(base, m, (640, 480), flags=cv2.INTER_LINEAR))
+    acfg = AnalysisConfig()
+    out = {}
+    for label, name, kw in modes:
+        ch = _channel(name, args, **kw)
+        ch.reset()
+        tp = tc = tf = 0.0
+        nk = []
+        for i, f in enumerate(frames):
+            t0 = time.perf_counter()
+            g, _ = prepare_gray(f, acfg)
+            t1 = time.perf_counter()
+            c = ch.step(g)
+            t2 = time.perf_counter()
+            if len(c) >= 3:
+                cv2.estimateAffine2D(c.src, c.dst, method=cv2.RANSAC, ransacReprojThreshold=2.0)
+            t3 = time.perf_counter()
+            if i == 0:
+                continue  # warm-up frame
+            tp += t1 - t0; tc += t2 - t1; tf += t3 - t2
+            nk.append(len(c))
+        n = len(frames) - 1
+        tot = (tp + tc + tf) / n
+        out[label] = {"prepare_ms": 1e3 * tp / n, "channel_ms": 1e3 * tc / n, "fit_ms": 1e3 * tf / n,
+                      "total_ms": 1e3 * tot, "fps": 1.0 / tot, "matches": float(np.mean(nk)),
+                      "analysis": f"{g.shape[1]}x{g.shape[0]}"}
+        print(f"  {label:28s} prepare {out[label]['prepare_ms']:6.1f}  channel {out[label]['channel_ms']:7.1f}  "
+              f"fit {out[label]['fit_ms']:5.1f} ms   {out[label]['fps']:6.2f} fps  ({out[label]['matches']:.0f} matches)",
+              flush=True)
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--weights", default="", help="SuperPoint state dict (default: the shipped weights)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--size", type=int, nargs=2, default=(320, 240))
+    p.add_argument("--pairs", type=int, default=5, help="homographies per held-out photo")
+    p.add_argument("--frames", type=int, default=40)
+    p.add_argument("--interval", type=int, default=5, help="hybrid keyframe interval")
+    p.add_argument("--nms", default="fixed", choices=("none", "fixed", "adaptive"))
+    p.add_argument("--skip-pairs", action="store_true")
+    p.add_argument("--skip-speed", action="store_true")
+    p.add_argument("--json", default="")
+    args = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    res = {"threads": args.threads, "load_average": os.getloadavg(), "torch": torch.__version__,
+           "opencv": cv2.__version__}
+    print(f"torch {torch.__version__}, {args.threads} thread(s), load average {os.getloadavg()[0]:.1f}")
+    if not args.skip_pairs:
+        print(f"held-out warped pairs, {args.size[0]}x{args.size[1]}:")
+        res["pairs"] = bench_pairs(args, ["orb", "sift", "akaze", "klt", "superpoint",
+                                          ("superpoint deep_threshold=0.001", "superpoint",
+                                           {"deep_threshold": 0.001})])
+    if not args.skip_speed:
+        print("speed, 640x480 frames (analysis width 480):")
+        modes = [("orb", "orb", {}), ("sift", "sift", {}), ("akaze", "akaze", {}), ("klt", "klt", {}),
+                 ("superpoint", "superpoint", {}),
+                 ("superpoint deep_width=320", "superpoint", {"deep_width": 320}),
+                 ("superpoint deep_width=240", "superpoint", {"deep_width": 240}),
+                 (f"superpoint hybrid N={args.interval}", "superpoint", {"hybrid_interval": args.interval}),
+                 (f"superpoint hybrid N={args.interval} w=320", "superpoint",
+                  {"hybrid_interval": args.interval, "deep_width": 320})]
+        res["speed"] = bench_speed(args, modes)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(res, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

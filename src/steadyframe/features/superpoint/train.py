@@ -1,0 +1,426 @@
+"""Self-supervised SuperPoint training, compact (DeTone et al. 2018, seed 000).
+
+Three stages, all on small grey crops (default 120 x 160), nothing downloaded:
+
+1. **MagicPoint** (``--magic-steps``): the detector alone on synthetic shapes
+   drawn with OpenCV (lines, polygons, checkerboards, stars, with distractor
+   ellipses and noise) whose corners are known exactly; each image is also
+   warped by a random homography.  Loss: 65-way cross-entropy per 8x8 cell.
+2. **Homographic adaptation** (``--adapt-images``, ``--adapt-warps``): the
+   MagicPoint detector is run on many random homographies of real
+   photographs (:mod:`steadyframe.bench.photos`, only the ``TRAIN_PHOTOS``),
+   the heatmaps are un-warped and averaged, and the NMS'd maxima become
+   pseudo ground-truth keypoints.
+3. **Joint training** (``--joint-steps``): detector + descriptor on pairs
+   (image, homography-warped image), half synthetic (exact corners), half
+   real crops (pseudo-labels).  Descriptor loss: the paper's dense hinge loss
+   over cell pairs (positive when the warped cell centre lies within 8 px,
+   margins 1 and 0.2, positives weighted 250).
+
+Run as ``python -m steadyframe.features.superpoint.train --out FILE``; it
+writes an fp16 state dict in MagicLeap's key layout (loadable with
+``weights=FILE``) and a JSON log beside it.  ``TEST_PHOTOS`` are held out for
+evaluation and never used here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = ["TRAIN_PHOTOS", "TEST_PHOTOS", "synthetic_shapes", "random_homography", "main"]
+
+#: Photographs used for homographic adaptation and joint training.
+TRAIN_PHOTOS = ("brick", "grass", "gravel", "moon", "retina", "coins", "text", "page",
+                "immunohistochemistry", "cell", "hubble_deep_field")
+#: Held out: evaluation only (docs/superpoint.md, benchmarks/superpoint.py).
+TEST_PHOTOS = ("astronaut", "coffee", "chelsea", "rocket", "camera", "motorcycle_left", "motorcycle_right")
+
+
+# --------------------------------------------------------------------------- synthetic shapes
+
+
+def _background(rng, h, w):
+    img = np.full((h, w), rng.integers(0, 256), np.float32)
+    noise = rng.normal(0, 1, (h // 8 + 1, w // 8 + 1)).astype(np.float32)
+    noise = cv2.resize(noise, (w, h), interpolation=cv2.INTER_CUBIC) * rng.uniform(0, 40)
+    return np.clip(img + noise, 0, 255)
+
+
+def _colour(rng, bg):
+    # a colour that contrasts with the local background
+    c = int(rng.integers(0, 256))
+    while abs(c - bg) < 40:
+        c = int(rng.integers(0, 256))
+    return c
+
+
+def _pts_inside(p, h, w):
+    p = np.asarray(p, np.float64).reshape(-1, 2)
+    ok = (p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
+    return p[ok]
+
+
+def _draw_lines(img, rng):
+    h, w = img.shape
+    pts = []
+    for _ in range(rng.integers(1, 6)):
+        a = rng.uniform([0, 0], [w, h])
+        b = rng.uniform([0, 0], [w, h])
+        if np.linalg.norm(a - b) < 15:
+            continue
+        cv2.line(img, tuple(int(v) for v in a), tuple(int(v) for v in b),
+                 _colour(rng, img.mean()), int(rng.integers(1, 4)), cv2.LINE_AA)
+        pts += [np.round(a), np.round(b)]
+    return pts
+
+
+def _draw_polygon(img, rng):
+    h, w = img.shape
+    n = int(rng.integers(3, 6))
+    c = rng.uniform([0.2 * w, 0.2 * h], [0.8 * w, 0.8 * h])
+    r = rng.uniform(12, min(h, w) / 2.5)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    if np.min(np.diff(np.r_[ang, ang[0] + 2 * np.pi])) < 0.5:
+        return []
+    p = np.round(c + np.c_[np.cos(ang), np.sin(ang)] * r * rng.uniform(0.6, 1.0, (n, 1)))
+    cv2.fillPoly(img, [p.astype(np.int32)], _colour(rng, img.mean()), cv2.LINE_AA)
+    return list(p)
+
+
+def _draw_checkerboard(img, rng):
+    h, w = img.shape
+    rows, cols = int(rng.integers(3, 7)), int(rng.integers(3, 7))
+    size = 32
+    board = np.zeros((rows * size, cols * size), np.float32)
+    c1 = int(rng.integers(0, 100)); c2 = int(rng.integers(156, 256))
+    for i in range(rows):
+        for j in range(cols):
+            board[i * size:(i + 1) * size, j * size:(j + 1) * size] = c1 if (i + j) % 2 else c2
+    gx, gy = np.meshgrid(np.arange(cols + 1) * size, np.arange(rows + 1) * size)
+    grid = np.c_[gx.ravel(), gy.ravel()].astype(np.float64) - 0.5
+    src = np.float32([[-0.5, -0.5], [cols * size - 0.5, -0.5], [cols * size - 0.5, rows * size - 0.5],
+                      [-0.5, rows * size - 0.5]])
+    bw, bh = rng.uniform(0.4, 1.0) * w, rng.uniform(0.4, 1.0) * h
+    x0, y0 = rng.uniform(0, w - bw), rng.uniform(0, h - bh)
+    dst = np.float32([[x0, y0], [x0 + bw, y0], [x0 + bw, y0 + bh], [x0, y0 + bh]])
+    dst += rng.uniform(-0.15, 0.15, (4, 2)).astype(np.float32) * np.float32([bw, bh])
+    H = cv2.getPerspectiveTransform(src, dst)
+    mask = cv2.warpPerspective(np.ones_like(board), H, (w, h), flags=cv2.INTER_LINEAR)
+    warped = cv2.warpPerspective(board, H, (w, h), flags=cv2.INTER_LINEAR)
+    img[:] = img * (1 - mask) + warped
+    p = cv2.perspectiveTransform(grid.reshape(-1, 1, 2), H).reshape(-1, 2)
+    return list(p)
+
+
+def _draw_star(img, rng):
+    h, w = img.shape
+    c = rng.uniform([0.2 * w, 0.2 * h], [0.8 * w, 0.8 * h])
+    n = int(rng.integers(3, 7))
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    if np.min(np.diff(np.r_[ang, ang[0] + 2 * np.pi])) < 0.4:
+        return []
+    r = rng.uniform(15, min(h, w) / 2, n)
+    ends = np.round(c + np.c_[np.cos(ang), np.sin(ang)] * r[:, None])
+    col = _colour(rng, img.mean())
+    c = np.round(c)
+    for e in ends:
+        cv2.line(img, (int(c[0]), int(c[1])), (int(e[0]), int(e[1])), col, int(rng.integers(1, 4)), cv2.LINE_AA)
+    return [c] + list(ends)
+
+
+def _draw_ellipses(img, rng):
+    h, w = img.shape
+    for _ in range(rng.integers(1, 4)):
+        c = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
+        ax = (int(rng.uniform(5, w / 4)), int(rng.uniform(5, h / 4)))
+        cv2.ellipse(img, c, ax, float(rng.uniform(0, 180)), 0, 360, _colour(rng, img.mean()), -1, cv2.LINE_AA)
+    return []
+
+
+_SHAPES = (_draw_lines, _draw_polygon, _draw_checkerboard, _draw_star)
+
+
+def synthetic_shapes(rng, h=120, w=160):
+    """One synthetic image (uint8, h x w) and its exact corners (N, 2), x-y."""
+    img = _background(rng, h, w)
+    if rng.random() < 0.3:
+        _draw_ellipses(img, rng)
+    pts = []
+    for _ in range(int(rng.integers(1, 3))):
+        pts += _SHAPES[int(rng.integers(len(_SHAPES)))](img, rng)
+    if rng.random() < 0.5:
+        img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 1.2))
+    img = img + rng.normal(0, rng.uniform(0, 8), img.shape)
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    return img, _pts_inside(pts, h, w) if pts else np.zeros((0, 2))
+
+
+# --------------------------------------------------------------------------- homographies
+
+
+def random_homography(rng, h, w, *, max_angle=25.0, scale=(0.8, 1.25), persp=0.08, shift=0.15):
+    """A random homography of a w x h image about its centre (x-y, 3x3)."""
+    c = np.array([(w - 1) / 2, (h - 1) / 2])
+    a = math.radians(rng.uniform(-max_angle, max_angle))
+    s = math.exp(rng.uniform(math.log(scale[0]), math.log(scale[1])))
+    R = np.array([[s * math.cos(a), -s * math.sin(a), 0], [s * math.sin(a), s * math.cos(a), 0], [0, 0, 1]])
+    P = np.eye(3)
+    P[2, :2] = rng.uniform(-persp, persp, 2) / np.array([w, h])
+    T = np.eye(3)
+    T[:2, 2] = rng.uniform(-shift, shift, 2) * np.array([w, h])
+    C = np.eye(3); C[:2, 2] = c
+    Ci = np.eye(3); Ci[:2, 2] = -c
+    return T @ C @ P @ R @ Ci
+
+
+def _warp_points(H, p):
+    if len(p) == 0:
+        return np.zeros((0, 2))
+    q = np.c_[p, np.ones(len(p))] @ H.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def _warp(img, H, h, w):
+    out = cv2.warpPerspective(img, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    valid = cv2.warpPerspective(np.ones((h, w), np.uint8), H, (w, h), flags=cv2.INTER_NEAREST)
+    return out, valid
+
+
+# --------------------------------------------------------------------------- labels and losses
+
+
+def _labels(pts, h, w, rng):
+    """(Hc, Wc) int64 cell labels 0..63 (pixel in the cell) or 64 (no keypoint)."""
+    hc, wc = h // 8, w // 8
+    lab = np.full((hc, wc), 64, np.int64)
+    if len(pts):
+        ij = np.rint(pts).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        ij = ij[ok][rng.permutation(int(ok.sum()))]
+        for x, y in ij:   # random keypoint wins a shared cell
+            lab[y // 8, x // 8] = (y % 8) * 8 + (x % 8)
+    return lab
+
+
+def _detector_loss(torch, semi, labels, valid=None):
+    import torch.nn.functional as F
+
+    ce = F.cross_entropy(semi, labels, reduction="none")
+    if valid is None:
+        return ce.mean()
+    return (ce * valid).sum() / valid.sum().clamp(min=1)
+
+
+def _descriptor_loss(torch, da, db, H, valid_b, h, w, pos_margin=1.0, neg_margin=0.2, lambda_d=250.0):
+    """Dense hinge loss over all cell pairs of one pair (DeTone et al. eq. 5)."""
+    import torch.nn.functional as F
+
+    hc, wc = h // 8, w // 8
+    ys, xs = np.mgrid[0:hc, 0:wc]
+    centres = np.c_[xs.ravel() * 8 + 3.5, ys.ravel() * 8 + 3.5]
+    warped = _warp_points(H, centres)
+    dist = np.linalg.norm(warped[:, None, :] - centres[None, :, :], axis=2)
+    s = torch.from_numpy((dist <= 8.0).astype(np.float32))
+    a = F.normalize(da.reshape(da.shape[0], -1), dim=0).t()      # (N, D)
+    b = F.normalize(db.reshape(db.shape[0], -1), dim=0).t()
+    dot = a @ b.t()
+    vb = torch.from_numpy(valid_b.astype(np.float32)).reshape(1, -1)
+    loss = lambda_d * s * F.relu(pos_margin - dot) + (1 - s) * F.relu(dot - neg_margin)
+    return (loss * vb).sum() / (vb.sum() * a.shape[0]).clamp(min=1)
+
+
+# --------------------------------------------------------------------------- real crops
+
+
+def _load_train_grey():
+    from ...bench.photos import load_photo
+
+    out = []
+    for name in TRAIN_PHOTOS:
+        g = cv2.cvtColor(load_photo(name), cv2.COLOR_BGR2GRAY)
+        out.append(g)
+    return out
+
+
+def _real_crop(rng, photos, h, w):
+    g = photos[int(rng.integers(len(photos)))]
+    s = rng.uniform(max(h / g.shape[0], w / g.shape[1]) * 1.05, 1.0) if min(g.shape) > max(h, w) else 1.0
+    g = cv2.resize(g, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else g
+    y = int(rng.integers(0, g.shape[0] - h + 1)); x = int(rng.integers(0, g.shape[1] - w + 1))
+    return np.ascontiguousarray(g[y:y + h, x:x + w])
+
+
+def _tensor(torch, imgs):
+    return torch.from_numpy(np.stack(imgs).astype(np.float32) / 255.0)[:, None]
+
+
+def _adapt(torch, net, img, rng, n_warps, nms_radius=4, threshold=0.015, min_points=30, max_points=150):
+    """Homographic adaptation: pseudo keypoints of ``img`` (N, 2), x-y.
+
+    The NMS'd maxima of the averaged heatmap above ``threshold``; when fewer
+    than ``min_points`` reach it (a young detector is timid on real images),
+    the ``min_points`` strongest maxima; at most ``max_points``.
+    """
+    from ._net import heatmap_from_logits
+
+    h, w = img.shape
+    acc = np.zeros((h, w), np.float32)
+    cnt = np.zeros((h, w), np.float32)
+    Hs = [np.eye(3)] + [random_homography(rng, h, w) for _ in range(n_warps - 1)]
+    with torch.inference_mode():
+        for H in Hs:
+            wi, _ = _warp(img, H, h, w)
+            heat = heatmap_from_logits(net(_tensor(torch, [wi]))[0])[0].numpy()
+            Hi = np.linalg.inv(H)
+            acc += cv2.warpPerspective(heat, Hi, (w, h), flags=cv2.INTER_LINEAR)
+            cnt += cv2.warpPerspective(np.ones((h, w), np.float32), Hi, (w, h), flags=cv2.INTER_NEAREST)
+    heat = acc / np.maximum(cnt, 1)
+    k = 2 * nms_radius + 1
+    peak = (heat == cv2.dilate(heat, np.ones((k, k), np.uint8))) & (heat > 1e-4)
+    peak[:4] = peak[-4:] = False
+    peak[:, :4] = peak[:, -4:] = False
+    ys, xs = np.nonzero(peak)
+    v = heat[ys, xs]
+    order = np.argsort(-v, kind="stable")
+    n = int(np.clip((v >= threshold).sum(), min(min_points, len(v)), max_points))
+    order = order[:n]
+    return np.c_[xs[order], ys[order]].astype(np.float64)
+
+
+# --------------------------------------------------------------------------- main
+
+
+def _synthetic_sample(rng, h, w):
+    img, pts = synthetic_shapes(rng, h, w)
+    if rng.random() < 0.5:
+        H = random_homography(rng, h, w, max_angle=20, persp=0.05, shift=0.05)
+        img, valid = _warp(img, H, h, w)
+        bg = _background(rng, h, w).astype(np.uint8)
+        img = np.where(valid > 0, img, bg)
+        pts = _pts_inside(_warp_points(H, pts), h, w)
+    return img, pts
+
+
+def _pair(rng, img, pts, h, w):
+    H = random_homography(rng, h, w)
+    wi, valid = _warp(img, H, h, w)
+    wp = _pts_inside(_warp_points(H, pts), h, w)
+    if len(wp):
+        ij = np.rint(wp).astype(int)
+        ij[:, 0] = np.clip(ij[:, 0], 0, w - 1); ij[:, 1] = np.clip(ij[:, 1], 0, h - 1)
+        wp = wp[valid[ij[:, 1], ij[:, 0]] > 0]
+    # photometric change between the two views
+    wi = np.clip(wi.astype(np.float32) * rng.uniform(0.7, 1.3) + rng.uniform(-20, 20)
+                 + rng.normal(0, 3, wi.shape), 0, 255).astype(np.uint8)
+    return wi, wp, H, valid
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m steadyframe.features.superpoint.train", description=__doc__.split("\n")[0])
+    p.add_argument("--out", required=True, help="output state dict (.pt, fp16)")
+    p.add_argument("--init", default="", help="start from these weights (e.g. a previous run)")
+    p.add_argument("--magic-steps", type=int, default=300)
+    p.add_argument("--adapt-images", type=int, default=24)
+    p.add_argument("--adapt-warps", type=int, default=12)
+    p.add_argument("--joint-steps", type=int, default=200)
+    p.add_argument("--batch", type=int, default=4)
+    p.add_argument("--height", type=int, default=120)
+    p.add_argument("--width", type=int, default=160)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+
+    import torch
+
+    from ._net import SuperPointNet, load_weights
+
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    rng = np.random.default_rng(a.seed)
+    h, w = a.height // 8 * 8, a.width // 8 * 8
+    net = SuperPointNet()
+    if a.init:
+        load_weights(net, a.init)
+    opt = torch.optim.Adam(net.parameters(), lr=a.lr)
+    log = {"args": vars(a), "magic": [], "joint": []}
+    t0 = time.perf_counter()
+
+    def report(stage, step, **vals):
+        rec = {"step": step, "t": round(time.perf_counter() - t0, 1), **{k: round(float(v), 4) for k, v in vals.items()}}
+        log[stage].append(rec)
+        print(stage, json.dumps(rec), flush=True)
+
+    # 1. MagicPoint on synthetic shapes
+    net.train()
+    for step in range(a.magic_steps):
+        imgs, labs = [], []
+        for _ in range(a.batch):
+            img, pts = _synthetic_sample(rng, h, w)
+            imgs.append(img); labs.append(_labels(pts, h, w, rng))
+        semi, _ = net(_tensor(torch, imgs))
+        loss = _detector_loss(torch, semi, torch.from_numpy(np.stack(labs)))
+        opt.zero_grad(); loss.backward(); opt.step()
+        if step % 10 == 0 or step == a.magic_steps - 1:
+            report("magic", step, loss=loss.item())
+
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def save(path):
+        torch.save({k: v.detach().to(torch.float16).contiguous() for k, v in net.state_dict().items()}, path)
+
+    if a.magic_steps:
+        save(out.with_suffix(".magicpoint.pt"))   # stage-1 checkpoint
+
+    # 2. homographic adaptation on real crops (pseudo-labels)
+    net.eval()
+    photos = _load_train_grey()
+    pseudo = []
+    for i in range(a.adapt_images):
+        crop = _real_crop(rng, photos, h, w)
+        pseudo.append((crop, _adapt(torch, net, crop, rng, a.adapt_warps)))
+    log["adapt"] = {"images": len(pseudo), "warps": a.adapt_warps, "mean_keypoints": float(np.mean([len(q) for _, q in pseudo])) if pseudo else 0.0,
+                    "t": round(time.perf_counter() - t0, 1)}
+    print("adapt", json.dumps(log["adapt"]), flush=True)
+
+    # 3. joint detector + descriptor training on warped pairs
+    net.train()
+    for step in range(a.joint_steps):
+        ia, ib, la, lb, vb, Hs = [], [], [], [], [], []
+        for k in range(a.batch):
+            if k % 2 == 0 or not pseudo:
+                img, pts = _synthetic_sample(rng, h, w)
+            else:
+                img, pts = pseudo[int(rng.integers(len(pseudo)))]
+            wi, wp, H, valid = _pair(rng, img, pts, h, w)
+            ia.append(img); ib.append(wi)
+            la.append(_labels(pts, h, w, rng)); lb.append(_labels(wp, h, w, rng))
+            vb.append(cv2.resize(valid, (w // 8, h // 8), interpolation=cv2.INTER_NEAREST)); Hs.append(H)
+        semi, desc = net(_tensor(torch, ia + ib))
+        n = len(ia)
+        vcell = torch.from_numpy(np.stack(vb).astype(np.float32))
+        det = (_detector_loss(torch, semi[:n], torch.from_numpy(np.stack(la)))
+               + _detector_loss(torch, semi[n:], torch.from_numpy(np.stack(lb)), vcell))
+        dl = sum(_descriptor_loss(torch, desc[k], desc[n + k], Hs[k], vb[k], h, w) for k in range(n)) / n
+        loss = det + dl
+        opt.zero_grad(); loss.backward(); opt.step()
+        if step % 10 == 0 or step == a.joint_steps - 1:
+            report("joint", step, loss=loss.item(), det=det.item(), desc=dl.item())
+
+    save(out)
+    log["seconds"] = round(time.perf_counter() - t0, 1)
+    out.with_suffix(".json").write_text(json.dumps(log, indent=1) + "\n")
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) in {log['seconds']} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

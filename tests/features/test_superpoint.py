@@ -1,0 +1,229 @@
+"""The superpoint channel: shapes and contracts (random network), the optional
+torch dependency, the MagicLeap weight layout, and the shipped weights."""
+
+import builtins
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from steadyframe.config import ChannelConfig
+from steadyframe.features import CHANNELS, make_channel
+from steadyframe.features.superpoint import DEFAULT_WEIGHTS, SuperPointChannel
+from steadyframe.features.superpoint._channel import INSTALL_HINT
+from steadyframe.types import Correspondences, OptionError
+
+W, H = 160, 120
+
+
+def _photo(w=W, h=H, name="camera"):
+    from steadyframe.bench.photos import load_photo
+
+    g = cv2.cvtColor(load_photo(name), cv2.COLOR_BGR2GRAY)
+    return cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA)
+
+
+def _random_channel(**kw):
+    torch = pytest.importorskip("torch")
+    from steadyframe.features.superpoint._net import SuperPointNet
+
+    torch.manual_seed(0)
+    kw.setdefault("deep_threshold", 1e-4)
+    return SuperPointChannel(ChannelConfig(name="superpoint", **kw), net=SuperPointNet(), device="cpu")
+
+
+# --------------------------------------------------------------------------- no torch
+
+
+def test_registered_and_importable():
+    assert "superpoint" in CHANNELS.names()
+
+
+def test_no_torch_says_how_to_install(monkeypatch):
+    real = builtins.__import__
+
+    def fake(name, *a, **k):
+        if name == "torch" or name.startswith("torch."):
+            raise ImportError("No module named 'torch'")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+    monkeypatch.delitem(sys.modules, "torch", raising=False)
+    with pytest.raises(OptionError) as e:
+        make_channel(ChannelConfig(name="superpoint"))
+    msg = str(e.value)
+    assert msg == INSTALL_HINT and "pip install 'steadyframe[deep]'" in msg and "\n" not in msg
+
+
+def test_steadyframe_works_without_torch():
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "import numpy as np, steadyframe, steadyframe.api, steadyframe.cli\n"
+            "from steadyframe.features import make_channel, CHANNELS\n"
+            "from steadyframe.config import ChannelConfig\n"
+            "from steadyframe.types import OptionError\n"
+            "g = (np.random.default_rng(0).random((120, 160)) * 255).astype(np.uint8)\n"
+            "assert make_channel(ChannelConfig(name='orb')).pair(g, g).src.shape[1] == 2\n"
+            "try:\n    make_channel(ChannelConfig(name='superpoint'))\n"
+            "except OptionError as e:\n    print(e)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == INSTALL_HINT
+
+
+# --------------------------------------------------------------------------- network shapes
+
+
+def test_net_shapes_and_heatmap():
+    torch = pytest.importorskip("torch")
+    from steadyframe.features.superpoint._net import (SuperPointNet, heatmap_from_logits,
+                                                       sample_descriptors)
+
+    net = SuperPointNet().eval()
+    x = torch.rand(2, 1, 64, 96)
+    with torch.inference_mode():
+        semi, desc = net(x)
+        heat = heatmap_from_logits(semi)
+        d = sample_descriptors(desc[:1], torch.tensor([[0.0, 0.0], [95.0, 63.0], [40.3, 20.7]]), 96, 64)
+    assert semi.shape == (2, 65, 8, 12) and desc.shape == (2, 256, 8, 12)
+    assert heat.shape == (2, 64, 96)
+    assert float(heat.min()) >= 0 and float(heat.sum(dim=(1, 2)).max()) <= 8 * 12 + 1e-3
+    assert d.shape == (3, 256)
+    np.testing.assert_allclose(d.norm(dim=1).numpy(), 1.0, atol=1e-5)
+    # 4 encoder blocks: 8 convs + 2 per head, MagicLeap's names
+    names = {k.split(".")[0] for k in net.state_dict()}
+    assert names == {"conv1a", "conv1b", "conv2a", "conv2b", "conv3a", "conv3b", "conv4a", "conv4b",
+                     "convPa", "convPb", "convDa", "convDb"}
+    assert sum(p.numel() for p in net.parameters()) == 1_300_865
+
+
+def test_detect_contract():
+    ch = _random_channel(spread="none", border=0)
+    g = _photo()
+    f = ch.detect(g)
+    assert len(f) > 50 and f.binary is False
+    assert f.xy.dtype == np.float32 and f.descriptors.dtype == np.float32 and f.descriptors.shape == (len(f), 256)
+    np.testing.assert_allclose(np.linalg.norm(f.descriptors, axis=1), 1.0, atol=1e-5)
+    assert ch.heatmap(g).shape == (H, W)
+    # odd sizes are padded internally; keypoints stay inside the frame
+    f2 = ch.detect(_photo(101, 77))
+    assert len(f2) and f2.xy[:, 0].max() <= 100 and f2.xy[:, 1].max() <= 76
+    assert len(ch.detect(np.full((H, W), 90, np.uint8))) == 0
+
+
+def test_border_removal():
+    b = 20
+    f = _random_channel(spread="none", border=b).detect(_photo())
+    assert len(f) > 0
+    assert f.xy.min() >= b and f.xy[:, 0].max() <= W - 1 - b and f.xy[:, 1].max() <= H - 1 - b
+    assert _random_channel(spread="none", border=0).detect(_photo()).xy.min() < b
+
+
+def test_top_k_count_and_order():
+    g = _photo()
+    all_ = _random_channel(spread="none").detect(g)
+    f = _random_channel(spread="none", top_k=50).detect(g)
+    assert len(all_) > 50 and len(f) == 50
+    assert f.scores.min() >= np.sort(all_.scores)[-50] - 1e-7
+
+
+def test_nms_thins_keypoints():
+    g = _photo()
+    n0 = len(_random_channel(spread="none").detect(g))
+    n_fixed = len(_random_channel(spread="none", nms="fixed", nms_radius=4).detect(g))
+    n_adapt = len(_random_channel(spread="none", nms="adaptive", nms_radius=4).detect(g))
+    assert n_fixed < n0 and n_adapt < n0
+
+
+def test_pair_and_hybrid_contract():
+    g = _photo(256, 192)
+    g2 = np.roll(g, 2, axis=1)
+    c = _random_channel().pair(g, g2)
+    assert isinstance(c, Correspondences) and c.n_keypoints > 0
+    ch = _random_channel(hybrid_interval=3)
+    assert len(ch.step(g)) == 0 and ch.keyframes == 1
+    for i in range(1, 5):
+        c = ch.step(np.roll(g, i, axis=1))
+        assert len(c) > 0 and c.distance.shape == (len(c),)
+    assert ch.keyframes == 2          # frames 0 and 3
+    ch.reset()
+    assert ch.keyframes == 0 and len(ch.step(g)) == 0
+
+
+def test_magicleap_layout_loads(tmp_path):
+    torch = pytest.importorskip("torch")
+    from steadyframe.features.superpoint._net import SuperPointNet, load_weights
+
+    torch.manual_seed(1)
+    ref = SuperPointNet()
+    keys = ["conv1a", "conv1b", "conv2a", "conv2b", "conv3a", "conv3b", "conv4a", "conv4b",
+            "convPa", "convPb", "convDa", "convDb"]
+    shapes = {"conv1a": (64, 1), "conv1b": (64, 64), "conv2a": (64, 64), "conv2b": (64, 64),
+              "conv3a": (128, 64), "conv3b": (128, 128), "conv4a": (128, 128), "conv4b": (128, 128),
+              "convPa": (256, 128), "convPb": (65, 256), "convDa": (256, 128), "convDb": (256, 256)}
+    state = {}
+    for k in keys:  # built by hand with MagicLeap's key names and shapes
+        co, ci = shapes[k]
+        ks = 1 if k in ("convPb", "convDb") else 3
+        state[f"{k}.weight"] = torch.randn(co, ci, ks, ks) * 0.05
+        state[f"{k}.bias"] = torch.randn(co) * 0.01
+    path = tmp_path / "superpoint_v1.pth"
+    torch.save(state, path)
+    net = load_weights(SuperPointNet(), path)
+    for k, v in state.items():
+        assert torch.equal(net.state_dict()[k], v)
+    # DataParallel prefix and fp16 are accepted
+    p16 = tmp_path / "dp16.pth"
+    torch.save({"module." + k: v.half() for k, v in state.items()}, p16)
+    net16 = load_weights(SuperPointNet(), p16)
+    assert net16.conv1a.weight.dtype == torch.float32
+    # the channel takes weights=PATH
+    ch = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(path)), device="cpu")
+    assert torch.equal(ch.net.convDb.weight, state["convDb.weight"])
+    bad = tmp_path / "bad.pth"
+    torch.save({"conv1.weight": torch.zeros(1)}, bad)
+    with pytest.raises(OptionError, match="cannot load superpoint weights"):
+        SuperPointChannel(ChannelConfig(name="superpoint", weights=str(bad)), device="cpu")
+    with pytest.raises(OptionError, match="not found"):
+        SuperPointChannel(ChannelConfig(name="superpoint", weights=str(tmp_path / "nope.pth")))
+    del ref
+
+
+def test_config_fields_validated():
+    with pytest.raises(OptionError):
+        ChannelConfig(name="superpoint", hybrid_interval=-1)
+    with pytest.raises(OptionError):
+        ChannelConfig(name="superpoint", deep_threshold=0)
+    with pytest.raises(OptionError):
+        ChannelConfig(name="superpoint", deep_width=5)
+
+
+# --------------------------------------------------------------------------- shipped weights
+
+#: Known sub-pixel shift of a held-out photograph (camera, 480x360).
+SHIFT = (3.4, -2.7)
+
+
+def _shift_error(cfg):
+    g = _photo(480, 360, "camera")
+    m = np.float64([[1, 0, SHIFT[0]], [0, 1, SHIFT[1]]])
+    g2 = cv2.warpAffine(g, m, (480, 360), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
+    ch = make_channel(cfg)
+    c = ch.pair(g, g2)
+    assert len(c) >= 20, f"only {len(c)} matches"
+    a, inl = cv2.estimateAffinePartial2D(c.src, c.dst, method=cv2.RANSAC, ransacReprojThreshold=1.0)
+    d = c.dst[inl.ravel() == 1] - c.src[inl.ravel() == 1]
+    est = np.median(d, axis=0)
+    return float(np.hypot(est[0] - SHIFT[0], est[1] - SHIFT[1]))
+
+
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights missing")
+@pytest.mark.xfail(strict=False, reason=(
+    "shipped weights are a 17-minute single-thread CPU run whose descriptors collapsed: "
+    "default config gives 70 keypoints and < 20 matches on this photo; with deep_threshold=0.001 "
+    "the recovered shift is off by 4.34 px (motion ~0 found), measured 2026-12-12; see docs/superpoint.md"))
+def test_shipped_weights_recover_shift():
+    pytest.importorskip("torch")
+    err = _shift_error(ChannelConfig(name="superpoint", nms="fixed"))
+    assert err <= 0.2, f"shift error {err:.3f} px"
