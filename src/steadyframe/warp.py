@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy.ndimage import correlate1d, maximum_filter1d
 
 from .types import OptionError
 
@@ -199,6 +198,8 @@ def crop_zooms(corrections, size: tuple[int, int], *, mode: str = "crop",
     r = int(radius)
     if r <= 0:
         return req
+    from scipy.ndimage import correlate1d, maximum_filter1d  # only adaptive zoom needs scipy
+
     run = maximum_filter1d(req, 2 * r + 1, mode="nearest")
     k = np.arange(-r, r + 1, dtype=np.float64)
     wts = np.exp(-0.5 * (k / (r / 2.0)) ** 2)

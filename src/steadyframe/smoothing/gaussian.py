@@ -13,7 +13,6 @@ edge).  A linear pan is therefore reproduced exactly everywhere.
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import correlate1d
 
 from ._base import SMOOTHERS, Smoother, WindowStream
 
@@ -49,7 +48,11 @@ def window_smooth(path: np.ndarray, weights: np.ndarray) -> np.ndarray:
     ones = np.ones(path.shape[0])
 
     def corr(x, w):
-        return correlate1d(x, w, axis=0, mode="constant", cval=0.0)
+        # zero-padded correlation along axis 0 (numpy only: scipy.ndimage costs 0.2 s to import)
+        x2 = x.reshape(len(x), -1)
+        n, r = len(x2), (len(w) - 1) // 2
+        out = np.stack([np.convolve(x2[:, j], w[::-1])[r:r + n] for j in range(x2.shape[1])], axis=1)
+        return out.reshape(x.shape)
 
     s0, s1, s2 = corr(ones, weights), corr(ones, weights * k), corr(ones, weights * k * k)
     m0, m1 = corr(path, weights), corr(path, weights * k)
