@@ -68,3 +68,16 @@ def test_corrections_map_input_onto_smoothed_path():
 
 def test_compose_similarity_agrees():
     np.testing.assert_allclose(compose_similarity(3, 4, np.deg2rad(10), 1.1), _sim(3, 4, 10, 1.1), atol=1e-12)
+
+
+def test_clamp_corrections_scales_wild_corrections_back():
+    from steadyframe.trajectory import clamp_corrections
+
+    ok = _sim(10, -5, 1.0)
+    wild = _sim(400, 300, 40.0, 2.0)
+    out, clamped = clamp_corrections(np.stack([ok, wild]), SIZE)
+    assert clamped.tolist() == [False, True]
+    np.testing.assert_allclose(out[0], ok)
+    P = to_params(out[1:], SIZE)[0]
+    assert np.hypot(P[0], P[1]) <= 0.25 * np.hypot(*SIZE) + 1e-6
+    assert abs(np.rad2deg(P[2])) <= 15 + 1e-6 and abs(P[3]) <= np.log(1.25) + 1e-9

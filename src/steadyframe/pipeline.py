@@ -23,7 +23,7 @@ import numpy as np
 from .analysis import MotionAnalyzer
 from .config import Config
 from .smoothing import make_smoother
-from .trajectory import accumulate, corrections, from_params, to_params
+from .trajectory import accumulate, clamp_corrections, corrections, from_params, to_params
 from .transforms_log import TransformsLog
 from .types import FitStatus, FrameReport, OptionError
 from .warp import crop_zooms, required_zoom, warp_frame, zoom_matrix
@@ -79,7 +79,7 @@ def plan_path(motions: np.ndarray, size: tuple[int, int], cfg: Config) -> PathPl
     smoother = make_smoother(cfg.smooth)
     Ps = smoother.smooth(P) if cfg.smooth.lookahead is None else smoother.causal(P, cfg.smooth.lookahead)
     S = from_params(Ps, size)
-    W = corrections(C, S)
+    W, _ = clamp_corrections(corrections(C, S), size)
     zoom = np.ones(len(W))
     if cfg.render.border in ("crop", "adaptive"):
         zoom = np.asarray(crop_zooms(W, size, mode=cfg.render.border, max_zoom=cfg.render.max_zoom,
@@ -269,7 +269,7 @@ class Stabilizer:
             assert i == idx, (i, idx)
             S = from_params(np.asarray(ps)[None], self._size)[0]
             W = S @ np.linalg.inv(C)
-            W = W / W[2, 2]
+            W = clamp_corrections(W / W[2, 2], self._size)[0][0]
             border = self.cfg.render.border
             zoom = 1.0
             if border in ("crop", "adaptive"):

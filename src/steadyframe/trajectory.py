@@ -30,6 +30,7 @@ __all__ = [
     "from_params",
     "corrections",
     "centre_matrix",
+    "clamp_corrections",
     "N_PARAMS",
 ]
 
@@ -126,3 +127,31 @@ def corrections(C: np.ndarray, S: np.ndarray) -> np.ndarray:
     """Per-frame corrections ``W = S @ inv(C)`` mapping input to output pixels."""
     W = np.asarray(S) @ np.linalg.inv(np.asarray(C))
     return W / W[:, 2:3, 2:3]
+
+
+def clamp_corrections(W: np.ndarray, size: tuple[int, int], *, max_shift: float = 0.25,
+                      max_angle_deg: float = 15.0, max_zoom: float = 1.25) -> tuple[np.ndarray, np.ndarray]:
+    """Corrections no larger than a stabilizer should ever apply, and which were clamped.
+
+    A correction whose centre shift exceeds ``max_shift`` x the frame diagonal,
+    whose rotation exceeds ``max_angle_deg`` or whose zoom leaves
+    ``[1/max_zoom, max_zoom]`` means the trajectory estimate has gone wrong (a
+    long featureless stretch, a cut); it is scaled back towards identity, all
+    parameters by the same factor, so the output degrades to "less stabilized"
+    rather than "mostly border".
+    """
+    W = np.asarray(W, dtype=np.float64).reshape(-1, 3, 3)
+    P = to_params(W, size)
+    diag = float(np.hypot(*size))
+    over = np.stack([
+        np.hypot(P[:, 0], P[:, 1]) / (max_shift * diag),
+        np.abs(P[:, 2]) / np.deg2rad(max_angle_deg),
+        np.abs(P[:, 3]) / np.log(max_zoom),
+    ], axis=1).max(axis=1)
+    clamped = over > 1.0
+    if not clamped.any():
+        return W, clamped
+    P[clamped] /= over[clamped, None]
+    out = W.copy()
+    out[clamped] = from_params(P[clamped], size)
+    return out, clamped
