@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .models import FailedEstimation, _points
-from .ransac import _sample_indices, adaptive_iterations
+from .ransac import _minimal_samples, adaptive_iterations
 
 __all__ = ["acontrario", "AContrarioResult", "log_nfa_curve"]
 
@@ -140,14 +140,9 @@ def acontrario(src, dst, model_cls, *, max_iterations: int = 1000, confidence: f
     best_lnfa, best_k, best_r = math.inf, 0, nan
     k_needed = float(max_iterations)
     it = 0
-    batch = _sample_indices(rng, nv, s, min(max_iterations, 64))
-    bi = 0
+    samples = _minimal_samples(rng, nv, s, min(max_iterations, 64))
     while it < min(max_iterations, k_needed):
-        if bi >= batch.shape[0]:
-            batch = _sample_indices(rng, nv, s, 64)
-            bi = 0
-        idx = batch[bi]
-        bi += 1
+        idx = next(samples)
         it += 1
         hyp = model_cls.from_estimate(vs[idx], vd[idx])
         if not hyp:

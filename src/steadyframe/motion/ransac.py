@@ -45,6 +45,14 @@ def _sample_indices(rng: np.random.Generator, n: int, s: int, count: int) -> np.
     return out
 
 
+def _minimal_samples(rng: np.random.Generator, n: int, s: int, first: int, batch: int = 64):
+    """Endless stream of minimal samples (rows of ``s`` distinct indices), drawn in batches."""
+    size = first
+    while True:
+        yield from _sample_indices(rng, n, s, size)
+        size = batch
+
+
 def _refit(model_cls, model, src, dst, threshold, inliers, rounds=3):
     """Least-squares refit on inliers, re-evaluating them while support does not shrink."""
     best_model, best_inl = model, inliers
@@ -116,14 +124,9 @@ def ransac(src, dst, model_cls, *, threshold: float, max_iterations: int = 1000,
     best_cost = math.inf
     k_needed = float(max_iterations)
     it = 0
-    batch = _sample_indices(rng, nv, s, min(max_iterations, 64))
-    bi = 0
+    samples = _minimal_samples(rng, nv, s, min(max_iterations, 64))
     while it < min(max_iterations, k_needed):
-        if bi >= batch.shape[0]:
-            batch = _sample_indices(rng, nv, s, 64)
-            bi = 0
-        idx = batch[bi]
-        bi += 1
+        idx = next(samples)
         it += 1
         hyp = model_cls.from_estimate(vs[idx], vd[idx])
         if not hyp:
