@@ -49,7 +49,9 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--border", choices=["black", "replicate", "reflect", "crop", "adaptive"],
                    help="border policy (default: black)")
     g.add_argument("--max-zoom", type=float, help="largest crop zoom (default: 1.5)")
-    g.add_argument("--scale", type=float, help="analysis scale in (0, 1] (default: about 480 px wide)")
+    g.add_argument("--scale", type=float, help="analysis scale in (0, 1] (default: from --analysis-width)")
+    g.add_argument("--analysis-width", type=int, metavar="PX",
+                   help="longer side of the analysis frame (default: 480)")
     g.add_argument("--ratio", type=float, help="Lowe ratio for descriptor matching (default: 0.8)")
     g.add_argument("--matcher", choices=["bf", "flann"], help="descriptor matcher (default: bf)")
     g.add_argument("--top-n", type=int, help="keep the N best matches (default: all)")
@@ -70,7 +72,7 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
 
 
 _OPTION_KEYS = ("channel", "model", "estimator", "smoother", "radius", "lookahead", "border", "max_zoom",
-                "scale", "ratio", "matcher", "top_n", "reject_moving", "threshold", "codec", "crf", "keep_audio")
+                "scale", "analysis_width", "ratio", "matcher", "top_n", "reject_moving", "threshold", "codec", "crf", "keep_audio")
 
 
 def _progress_bar(quiet: bool):

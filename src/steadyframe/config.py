@@ -50,7 +50,7 @@ class AnalysisConfig:
     """
 
     scale: float = 0.0
-    target_width: int = 480
+    target_width: int = 400
     denoise: str = "gaussian"
     clahe: bool = False
     clahe_clip: float = 3.0
@@ -129,7 +129,7 @@ class ChannelConfig:
     top_n: int = 0
     klt_min_tracks: int = 150
     klt_fb_threshold: float = 1.0
-    klt_window: int = 21
+    klt_window: int = 15
     klt_levels: int = 3
     quality: float = 0.01
     min_distance: int = 8

@@ -338,7 +338,12 @@ class VideoSink:
             pts = int(pts)
             if self._last_pts is not None and pts <= self._last_pts:
                 pts = self._last_pts + 1
-        frame = av.VideoFrame.from_ndarray(img, format="bgr24")
+        if self.pix_fmt == "yuv420p":
+            # OpenCV's BT.601 conversion: 2-3x faster than swscale here, and it
+            # releases the GIL so it overlaps with analysis in the other thread
+            frame = av.VideoFrame.from_ndarray(cv2.cvtColor(img, cv2.COLOR_BGR2YUV_I420), format="yuv420p")
+        else:
+            frame = av.VideoFrame.from_ndarray(img, format="bgr24")
         frame.pts = pts
         frame.time_base = self.time_base
         t = float(pts * self.time_base)
