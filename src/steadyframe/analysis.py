@@ -109,14 +109,22 @@ class MotionAnalyzer:
         self._recent: deque[np.ndarray] = deque(maxlen=5)
         self._rng = np.random.default_rng(self.cfg.fit.seed)
 
-    def analyze(self, frame: np.ndarray, index: int, time_s: float | None = None) -> FrameReport:
+    def prepare(self, frame: np.ndarray) -> np.ndarray:
+        """The analysis frame of a full-size ``frame`` (stateless: may run in another thread)."""
+        return self._pre(frame)
+
+    def analyze(self, frame: np.ndarray | None, index: int, time_s: float | None = None, *,
+                gray: np.ndarray | None = None) -> FrameReport:
         """Report for ``frame``: motion from the previous frame to this one, with diagnostics.
 
-        ``frame`` is BGR (H, W, 3) or grey (H, W) uint8 at full size.  Never raises
-        on hard frames (black, blank, blurred, a cut); those fall back.
+        ``frame`` is BGR (H, W, 3) or grey (H, W) uint8 at full size; ``gray``, when
+        given, is its analysis frame from :meth:`prepare` (``frame`` is then not
+        used).  Never raises on hard frames (black, blank, blurred, a cut); those
+        fall back.
         """
         t0 = time.perf_counter()
-        gray = self._pre(frame)
+        if gray is None:
+            gray = self._pre(frame)
         t1 = time.perf_counter()
         corr = self.channel.step(gray)
         t2 = time.perf_counter()

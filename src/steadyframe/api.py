@@ -135,8 +135,10 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
             motions = np.stack([r.motion for r in reports[1:]]) if len(reports) > 1 else np.zeros((0, 3, 3))
             plan = pipeline.plan_path(motions, size, cfg)
             with open_source(src) as again:
-                n_out = _render(again, dst, panels, pipeline.render_frames(prefetch(again), plan, cfg),
-                                cfg, size, meta, progress)
+                last = len(plan.correction) - 1
+                # a decoder that yields more frames on the second pass reuses the last correction
+                pairs = ((fr, plan.correction[min(i, last)]) for i, fr in enumerate(prefetch(again)))
+                n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress)
     seconds = time.perf_counter() - t0
     summary = pipeline.summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
     summary["passes"] = 1 if (from_transforms is None and _one_pass_lookahead(cfg) is not None) else 2
@@ -180,28 +182,35 @@ def _one_pass_lookahead(cfg: Config) -> int | None:
 
 
 def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress):
-    """Decode once: analyze, smooth with a bounded lookahead and render in one stream."""
+    """Decode once: analyze, smooth with a bounded lookahead and render in one stream.
+
+    Three threads share the work: decoding and analysis-frame preparation, then
+    features + fit + smoothing (this thread), then warping and encoding.
+    """
     lookahead = _one_pass_lookahead(cfg)
-    stab = pipeline.Stabilizer(replace(cfg, smooth=replace(cfg.smooth, lookahead=lookahead)))
+    stab = pipeline.Stabilizer(replace(cfg, smooth=replace(cfg.smooth, lookahead=lookahead)), render=False)
     pending: deque = deque()
     C, S, W, Z = [], [], [], []
 
-    def stream():
-        for fr in prefetch(source):
-            pending.append(fr)
-            yield from stab.push(fr.image, fr.time)
-        yield from stab.flush()
+    def decoded():
+        for fr in source:
+            yield fr, stab.prepare(fr.image)
 
-    def rendered():
-        for out in stream():
-            fr = pending.popleft()
+    def corrected():
+        def ready():
+            for fr, gray in prefetch(decoded()):
+                pending.append(fr)
+                yield from stab.push(fr.image, fr.time, gray=gray)
+            yield from stab.flush()
+
+        for out in ready():
             C.append(out.trajectory)
             S.append(out.smoothed)
             W.append(out.correction)
             Z.append(out.zoom)
-            yield fr, out.image
+            yield pending.popleft(), out.correction
 
-    n_out = _render(source, dst, panels, rendered(), cfg, size, meta, progress, stage="stabilize")
+    n_out = _render(source, dst, panels, corrected(), cfg, size, meta, progress, stage="stabilize")
     if not stab.reports:
         raise InputError(f"{src} has no video frames")
     plan = pipeline.PathPlan(np.stack(C), np.stack(S), np.stack(W), np.asarray(Z, dtype=np.float64))
@@ -209,14 +218,15 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress):
 
 
 def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stage="render") -> int:
-    """Encode ``(source_frame, stabilized_image)`` pairs; returns frames written.
+    """Warp and encode ``(source_frame, correction)`` pairs; returns frames written.
 
-    Both outputs are written atomically: on any exception neither replaces an
-    existing file.
+    Warping runs in the writer thread, beside the encoder.  Both outputs are
+    written atomically: on any exception neither replaces an existing file.
     """
     from .viz import four_panel
 
     w, h = size
+    border = pipeline._render_border(cfg.render.border)
     sink_kw = dict(width=w, height=h, fps=meta["fps"], time_base=meta["time_base"], codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset)
     n = 0
@@ -226,7 +236,8 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stag
             if panels else None
         try:
             def write(item):
-                fr, img = item
+                fr, correction = item
+                img = pipeline.warp_frame(fr.image, correction, border)
                 sink.write(img, pts=fr.pts)
                 if panel_sink is not None:
                     panel_sink.write(four_panel(fr.image, img), pts=fr.pts)

@@ -219,8 +219,9 @@ class Stabilizer:
     borders use a causal zoom that rises at once and relaxes slowly.
     """
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Config, *, render: bool = True):
         self.cfg = cfg
+        self.render = render
         la = cfg.smooth.lookahead
         self.lookahead = int(cfg.smooth.radius if la is None else la)
         self._smoother = make_smoother(cfg.smooth)
@@ -238,15 +239,21 @@ class Stabilizer:
         self._zoom = 1.0
         self.reports: list[FrameReport] = []
 
-    def push(self, frame: np.ndarray, time_s: float | None = None) -> list[StabilizedFrame]:
-        """Add the next frame; return the frames that became ready (zero or one, in order)."""
+    def push(self, frame: np.ndarray, time_s: float | None = None, *,
+             gray: np.ndarray | None = None) -> list[StabilizedFrame]:
+        """Add the next frame; return the frames that became ready (zero or one, in order).
+
+        ``gray`` may carry the frame's analysis frame, prepared elsewhere (see
+        :meth:`prepare`).  With ``render=False`` the returned frames have
+        ``image=None``: the caller warps with ``correction``.
+        """
         h, w = frame.shape[:2]
         if self._size is None:
             self._size = (w, h)
             self._analyzer = MotionAnalyzer(self.cfg, w, h)
         elif self._size != (w, h):
             raise OptionError(f"frame size changed from {self._size[0]}x{self._size[1]} to {w}x{h}; call reset()")
-        rep = self._analyzer.analyze(frame, self._count, time_s)
+        rep = self._analyzer.analyze(frame, self._count, time_s, gray=gray)
         self.reports.append(rep)
         if self._count > 0:
             c = rep.motion @ self._C
@@ -257,6 +264,14 @@ class Stabilizer:
         self._buffer.append((frame, self._count, time_s, self._C.copy(), rep))
         self._count += 1
         return self._emit(self._stream.push(p))
+
+    def prepare(self, frame: np.ndarray) -> np.ndarray:
+        """Analysis frame of ``frame`` (stateless; for preparing frames in another thread)."""
+        if self._analyzer is None:
+            h, w = frame.shape[:2]
+            self._size = (w, h)
+            self._analyzer = MotionAnalyzer(self.cfg, w, h)
+        return self._analyzer.prepare(frame)
 
     def flush(self) -> list[StabilizedFrame]:
         """Return every frame still buffered (end of stream)."""
@@ -276,7 +291,7 @@ class Stabilizer:
                 need = float(required_zoom(W[None], self._size)[0])
                 self._zoom = zoom = min(self.cfg.render.max_zoom, max(need, 1.0 + 0.97 * (self._zoom - 1.0)))
                 W = zoom_matrix(self._zoom, self._size) @ W
-            img = warp_frame(frame, W, _render_border(border))
+            img = warp_frame(frame, W, _render_border(border)) if self.render else None
             out.append(StabilizedFrame(img, i, t, W, rep, latency_frames=self._count - 1 - i,
                                        trajectory=C, smoothed=S, zoom=zoom))
         return out
