@@ -10,7 +10,6 @@ stdout (no NaN: undefined values are ``null``).
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
@@ -92,16 +91,9 @@ def _cmd_synth(args) -> int:
 # --------------------------------------------------------------------------- evaluate
 
 def _check_report_dir(d: str) -> Path:
-    p = Path(d)
-    if p.exists() and not p.is_dir():
-        raise OutputError(f"cannot write report into {p}: it is a file, not a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"cannot create report folder {p}: {e.strerror or e}") from None
-    if not os.access(p, os.W_OK):
-        raise OutputError(f"report folder {p} is not writable")
-    return p
+    from .io import ensure_folder
+
+    return ensure_folder(d, "report folder")
 
 
 def _print_eval(r: dict, report: str | None) -> None:

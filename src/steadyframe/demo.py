@@ -13,7 +13,6 @@ import os
 import time
 from pathlib import Path
 
-from .types import OutputError
 
 __all__ = ["run_demo", "DEMO_SPEC"]
 
@@ -33,13 +32,9 @@ def run_demo(folder: str | os.PathLike = "steadyframe-demo", *, frames: int = 24
     from .bench.jitter import residual_jitter_files
     from .bench.synth import SynthSpec, synthesize, write_clip
 
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot create demo folder {folder}: {exc.strerror}") from None
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"demo folder {folder} is not writable")
+    from .io import ensure_folder
+
+    folder = ensure_folder(folder, "demo folder")
     spec = SynthSpec(n_frames=frames, **DEMO_SPEC)
     clip = synthesize(spec)
     paths = write_clip(clip, folder, codec="h264")

@@ -234,7 +234,7 @@ def _suppressed(xy: np.ndarray, s: np.ndarray, radius: np.ndarray) -> np.ndarray
     i, j = pairs[:, 0], pairs[:, 1]
     d = np.abs(xy[i] - xy[j]).max(axis=1)
     i_weaker = (s[i] < s[j]) | ((s[i] == s[j]) & (i > j))
-    weak, strong = np.where(i_weaker, i, j), np.where(i_weaker, j, i)
+    weak = np.where(i_weaker, i, j)
     hit = d <= radius[weak]
     out[weak[hit]] = True
     return out

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
 import numpy as np

@@ -38,7 +38,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from ..types import InputError, OptionError, OutputError
+from ..types import OptionError, OutputError
 from .photos import load_photo
 
 __all__ = [

@@ -8,7 +8,7 @@ keeping timestamps and optionally the input's audio.
 
 from ._frame import Frame, VideoInfo
 from ._reader import VideoSource, open_source, probe, read_frames
-from ._writer import CODECS, VideoSink, check_output_path, write_frames
+from ._writer import CODECS, VideoSink, check_output_path, ensure_folder, write_frames
 
 __all__ = [
     "CODECS",
@@ -17,6 +17,7 @@ __all__ = [
     "VideoSink",
     "VideoSource",
     "check_output_path",
+    "ensure_folder",
     "open_source",
     "probe",
     "read_frames",

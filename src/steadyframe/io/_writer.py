@@ -116,6 +116,20 @@ def check_output_path(out, inp=None, *, codec: str = "h264") -> Path:
     return ap
 
 
+def ensure_folder(path, what: str = "output folder") -> Path:
+    """``path`` as an existing writable folder (created if needed), or OutputError naming ``what``."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"cannot write {what} {p}: it is a file, not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"cannot create {what} {p}: {e.strerror or e}") from None
+    if not os.access(p, os.W_OK):
+        raise OutputError(f"{what} {p} is not writable")
+    return p
+
+
 def _as_fraction(x, what: str) -> Fraction:
     try:
         f = x if isinstance(x, Fraction) else Fraction(x).limit_denominator(1_001_000)

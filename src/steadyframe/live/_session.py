@@ -15,7 +15,7 @@ import numpy as np
 
 from .._threads import BackgroundWriter
 from ..io import VideoSink, check_output_path
-from ..types import OptionError, OutputError, SteadyframeError
+from ..types import OptionError, SteadyframeError
 from ._capture import LiveCapture
 from ._stabilizer import LiveStabilizer
 

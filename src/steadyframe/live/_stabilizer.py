@@ -19,7 +19,7 @@ import numpy as np
 
 from ..config import Config, build_config
 from ..pipeline import Stabilizer, _displacement
-from ..types import FitStatus, FrameReport, OptionError
+from ..types import FrameReport, OptionError
 
 __all__ = ["LiveFrame", "LiveStabilizer"]
 
