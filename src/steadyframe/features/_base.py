@@ -138,6 +138,26 @@ class FeatureChannel:
     def _detect(self, gray: np.ndarray) -> Features:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _keep(self, kps, gray: np.ndarray) -> np.ndarray:
+        """Indices of the OpenCV keypoints ``kps`` to keep (border, NMS, Top-K, spread per ``cfg``)."""
+        xy, s = keypoints_to_arrays(kps)
+        h, w = gray.shape
+        return select_keypoints(xy, s, (w, h), self.cfg, gray=gray)
+
+    def _detect_and_describe(self, extractor, gray: np.ndarray) -> Features:
+        """Detect with ``extractor``, keep the selected keypoints, describe only those."""
+        kps = extractor.detect(gray, None)
+        if not kps:
+            return self._empty_features()
+        idx = self._keep(kps, gray)
+        if idx.size == 0:
+            return self._empty_features()
+        kps, desc = extractor.compute(gray, [kps[i] for i in idx])
+        if desc is None or not kps:
+            return self._empty_features()
+        xy, s = keypoints_to_arrays(kps)
+        return Features(xy, s, desc if self.binary else np.asarray(desc, np.float32), self.binary)
+
     def step(self, gray: np.ndarray) -> Correspondences:
         g = as_gray(gray)
         cur = self.detect(g)

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from ..types import Features, OptionError
-from ._base import CHANNELS, FeatureChannel, keypoints_to_arrays, select_keypoints
+from ._base import CHANNELS, FeatureChannel, keypoints_to_arrays
 
 __all__ = ["AkazeChannel", "akaze_factory"]
 
@@ -46,9 +46,8 @@ class AkazeChannel(FeatureChannel):
         kps, desc = self._akaze.detectAndCompute(gray, None)
         if desc is None or not kps:
             return self._empty_features()
-        xy, s = keypoints_to_arrays(kps)
-        h, w = gray.shape
-        idx = select_keypoints(xy, s, (w, h), self.cfg)
+        idx = self._keep(kps, gray)
         if idx.size == 0:
             return self._empty_features()
+        xy, s = keypoints_to_arrays(kps)
         return Features(xy[idx], s[idx], np.ascontiguousarray(desc[idx]), True)

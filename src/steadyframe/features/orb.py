@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from ..types import Features
-from ._base import CHANNELS, FeatureChannel, keypoints_to_arrays, select_keypoints
+from ._base import CHANNELS, FeatureChannel
 
 __all__ = ["OrbChannel"]
 
@@ -41,16 +41,4 @@ class OrbChannel(FeatureChannel):
                                    fastThreshold=FAST_THRESHOLD)
 
     def _detect(self, gray: np.ndarray) -> Features:
-        kps = self._orb.detect(gray, None)
-        if not kps:
-            return self._empty_features()
-        xy, s = keypoints_to_arrays(kps)
-        h, w = gray.shape
-        idx = select_keypoints(xy, s, (w, h), self.cfg, gray=gray)
-        if idx.size == 0:
-            return self._empty_features()
-        kps, desc = self._orb.compute(gray, [kps[i] for i in idx])
-        if desc is None or not kps:
-            return self._empty_features()
-        xy, s = keypoints_to_arrays(kps)
-        return Features(xy, s, desc, True)
+        return self._detect_and_describe(self._orb, gray)

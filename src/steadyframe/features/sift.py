@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from ..types import Features
-from ._base import CHANNELS, FeatureChannel, keypoints_to_arrays, select_keypoints
+from ._base import CHANNELS, FeatureChannel
 
 __all__ = ["SiftChannel"]
 
@@ -22,16 +22,4 @@ class SiftChannel(FeatureChannel):
         self._sift = cv2.SIFT_create(nfeatures=0)
 
     def _detect(self, gray: np.ndarray) -> Features:
-        kps = self._sift.detect(gray, None)
-        if not kps:
-            return self._empty_features()
-        xy, s = keypoints_to_arrays(kps)
-        h, w = gray.shape
-        idx = select_keypoints(xy, s, (w, h), self.cfg)
-        if idx.size == 0:
-            return self._empty_features()
-        kps, desc = self._sift.compute(gray, [kps[i] for i in idx])
-        if desc is None or not kps:
-            return self._empty_features()
-        xy, s = keypoints_to_arrays(kps)
-        return Features(xy, s, np.asarray(desc, np.float32), False)
+        return self._detect_and_describe(self._sift, gray)
