@@ -137,6 +137,15 @@ def environment() -> str:
             f"Load average (1/5/15 min) at start: {loadavg()}.")
 
 
+def add_output_args(ap, *, jitter: bool = True) -> None:
+    """The options every benchmark shares: --no-jitter/--jobs (when it measures jitter), --out, --quiet."""
+    if jitter:
+        ap.add_argument("--no-jitter", action="store_true", help="skip the residual-jitter measurements")
+        ap.add_argument("--jobs", type=int, default=2, help="processes for the jitter measurements (default 2)")
+    ap.add_argument("--out", default=None, help="also write the report here (and raw numbers to OUT.json)")
+    ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
 class Log:
     """Progress messages to stderr (stdout carries only the Markdown report)."""
 

@@ -143,8 +143,7 @@ def main(argv=None) -> int:
     ap.add_argument("--intensity", default="medium")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--interval", type=float, default=0.25, help="RSS polling interval, s (default 0.25)")
-    ap.add_argument("--out", default=None, help="also write the report here (and raw numbers to OUT.json)")
-    ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    C.add_output_args(ap, jitter=False)
     a = ap.parse_args(argv)
     if a.quick:
         a.minutes, a.compare_minutes = 0.5, 0.1

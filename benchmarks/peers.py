@@ -116,10 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=OPT=VAL[,OPT=VAL]",
                     help="also run steadyframe with these flat options (repeatable)")
     ap.add_argument("--no-python-vidstab", action="store_true", help="skip python vidstab")
-    ap.add_argument("--no-jitter", action="store_true", help="skip the residual-jitter measurements")
-    ap.add_argument("--jobs", type=int, default=2, help="processes for the jitter measurements (default 2)")
-    ap.add_argument("--out", default=None, help="also write the report here (and raw numbers to OUT.json)")
-    ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    C.add_output_args(ap)
     a = ap.parse_args(argv)
     if a.quick:
         a.frames, a.repeat = min(a.frames, 60), 1

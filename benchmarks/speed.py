@@ -144,11 +144,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="repeats of every configuration (default 3)")
     ap.add_argument("--channels", default=",".join(CHANNELS), help="comma list (default klt,orb,sift,akaze)")
     ap.add_argument("--widths", default="320,480,640", help="analysis widths of the sweep (default 320,480,640)")
-    ap.add_argument("--no-jitter", action="store_true", help="skip the residual-jitter measurements")
     ap.add_argument("--no-ffmpeg", action="store_true", help="skip ffmpeg's transcode baseline")
-    ap.add_argument("--jobs", type=int, default=2, help="processes for the jitter measurements (default 2)")
-    ap.add_argument("--out", default=None, help="also write the report here (and raw numbers to OUT.json)")
-    ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    C.add_output_args(ap)
     a = ap.parse_args(argv)
     if a.quick:
         a.frames, a.repeat = min(a.frames, 60), 1
