@@ -150,7 +150,10 @@ def test_interrupted_render_keeps_existing_output(shaky_clip, tmp_path, monkeypa
             raise RuntimeError("disk on fire")
         return real(*a, **k)
 
-    monkeypatch.setattr(pl, "warp_frame", failing)
+    import steadyframe.warp as wp
+
+    monkeypatch.setattr(pl, "warp_frame", failing)  # the BGR path
+    monkeypatch.setattr(wp, "warp_frame", failing)  # the I420 path (warp_i420's planes)
     with pytest.raises(RuntimeError):
         stabilize(shaky_clip["shaky"], out)
     assert out.read_bytes() == b"precious"

@@ -179,3 +179,62 @@ def test_crop_zooms_clipped():
     assert np.all(za <= 1.01) and np.all(za >= 1.0)
     with pytest.raises(OptionError):
         crop_zooms(corr, (W, H), mode="wide")
+
+
+# --------------------------------------------------------------------------- I420 planes
+
+from steadyframe.warp import chroma_matrix, warp_i420  # noqa: E402
+
+
+def _i420(h=48, w=64, seed=0):
+    rng = np.random.default_rng(seed)
+    return cv2.GaussianBlur(rng.integers(16, 236, (h * 3 // 2, w), dtype=np.uint8), (3, 3), 0)
+
+
+def test_chroma_matrix_is_luma_warp_in_chroma_coordinates():
+    a = np.deg2rad(7.0)
+    M = np.array([[1.1 * np.cos(a), -np.sin(a), 3.0], [np.sin(a), 0.9 * np.cos(a), -5.0], [1e-4, 0.0, 1.0]])
+    A = np.array([[2.0, 0.0, 0.0], [0.0, 2.0, 0.5], [0.0, 0.0, 1.0]])  # chroma -> luma position (4:2:0 left)
+    np.testing.assert_allclose(A @ chroma_matrix(M), M @ A, atol=1e-12)
+    T = np.array([[1.0, 0.0, 6.0], [0.0, 1.0, -4.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(chroma_matrix(T)[:2, 2], [3.0, -2.0])
+
+
+def test_warp_i420_shifts_every_plane_exactly():
+    h, w = 48, 64
+    yuv = _i420(h, w)
+    T = np.array([[1.0, 0.0, 4.0], [0.0, 1.0, 2.0], [0.0, 0.0, 1.0]])
+    out = warp_i420(yuv, T, "black")
+    Y, Yo = yuv[:h], out[:h]
+    np.testing.assert_array_equal(Yo[2:, 4:], Y[:-2, :-4])
+    assert (Yo[:2] == 16).all() and (Yo[:, :4] == 16).all()
+    n = (h // 2) * (w // 2)
+    for k in range(2):
+        src = yuv.reshape(-1)[h * w + k * n: h * w + (k + 1) * n].reshape(h // 2, w // 2)
+        dst = out.reshape(-1)[h * w + k * n: h * w + (k + 1) * n].reshape(h // 2, w // 2)
+        np.testing.assert_array_equal(dst[1:, 2:], src[:-1, :-2])
+        assert (dst[:1] == 128).all() and (dst[:, :2] == 128).all()
+    # the uncovered corner decodes to black
+    assert (cv2.cvtColor(out, cv2.COLOR_YUV2BGR_I420)[0, 0] == 0).all()
+
+
+def test_warp_i420_matches_bgr_warp_and_keeps_borders_policy():
+    h, w = 90, 120  # h % 4 == 2: chroma planes do not start on a row of the packed array
+    rng = np.random.default_rng(1)
+    smooth = cv2.GaussianBlur(rng.integers(0, 256, (h, w, 3), dtype=np.uint8), (0, 0), 3.0)
+    yuv = cv2.cvtColor(cv2.normalize(smooth, None, 0, 255, cv2.NORM_MINMAX), cv2.COLOR_BGR2YUV_I420)
+    bgr = cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420)
+    a = np.deg2rad(4.0)
+    M = np.array([[np.cos(a), -np.sin(a), 3.3], [np.sin(a), np.cos(a), -2.6], [0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(warp_i420(yuv, M)[:h], warp_frame(yuv[:h], M, fill=16))
+    for border in ("black", "replicate", "reflect"):
+        got = cv2.cvtColor(warp_i420(yuv, M, border), cv2.COLOR_YUV2BGR_I420).astype(int)
+        ref = warp_frame(bgr, M, border).astype(int)
+        # what 4:2:0 itself loses: the BGR warp taken to I420 and back
+        floor = cv2.cvtColor(cv2.cvtColor(ref.astype(np.uint8), cv2.COLOR_BGR2YUV_I420),
+                             cv2.COLOR_YUV2BGR_I420).astype(int)
+        err = np.abs(got - ref)[10:-10, 10:-10].mean()
+        lost = np.abs(floor - ref)[10:-10, 10:-10].mean()
+        assert err <= 1.1 * lost + 0.25, (border, err, lost)
+    with pytest.raises(ValueError):
+        warp_i420(yuv[:-1], M)

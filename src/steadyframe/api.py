@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
+import cv2
 import numpy as np
 
 from . import pipeline
@@ -127,7 +128,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
                 if total is not None and abs(len(reports) - total) > 1:
                     raise InputError(f"transforms log {from_transforms} has {len(reports)} frames but {src} has {total}")
             else:
-                reports = pipeline.analyze_frames(prefetch(source), cfg, size, progress=progress,
+                reports = pipeline.analyze_frames(prefetch(source.frames(planes=True)), cfg, size, progress=progress,
                                                   total=meta["total"])
             decode_errors = list(source.decode_errors)
             if not reports:
@@ -137,7 +138,8 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
             with open_source(src) as again:
                 last = len(plan.correction) - 1
                 # a decoder that yields more frames on the second pass reuses the last correction
-                pairs = ((fr, plan.correction[min(i, last)]) for i, fr in enumerate(prefetch(again)))
+                pairs = ((fr, plan.correction[min(i, last)])
+                         for i, fr in enumerate(prefetch(again.frames(planes=True))))
                 n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress)
     seconds = time.perf_counter() - t0
     summary = pipeline.summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
@@ -193,14 +195,15 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress):
     C, S, W, Z = [], [], [], []
 
     def decoded():
-        for fr in source:
-            yield fr, stab.prepare(fr.image)
+        for fr in source.frames(planes=True):
+            luma = fr.luma
+            yield fr, luma, stab.prepare(luma)
 
     def corrected():
         def ready():
-            for fr, gray in prefetch(decoded()):
+            for fr, luma, gray in prefetch(decoded()):
                 pending.append(fr)
-                yield from stab.push(fr.image, fr.time, gray=gray)
+                yield from stab.push(luma, fr.time, gray=gray)
             yield from stab.flush()
 
         for out in ready():
@@ -224,6 +227,7 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stag
     written atomically: on any exception neither replaces an existing file.
     """
     from .viz import four_panel
+    from .warp import warp_i420
 
     w, h = size
     border = pipeline._render_border(cfg.render.border)
@@ -237,8 +241,13 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stag
         try:
             def write(item):
                 fr, correction = item
-                img = pipeline.warp_frame(fr.image, correction, border)
-                sink.write(img, pts=fr.pts)
+                if fr.yuv is not None and sink.takes_i420:
+                    planes = warp_i420(fr.yuv, correction, border)
+                    sink.write_i420(planes, pts=fr.pts)
+                    img = cv2.cvtColor(planes, cv2.COLOR_YUV2BGR_I420) if panel_sink is not None else None
+                else:
+                    img = pipeline.warp_frame(fr.image, correction, border)
+                    sink.write(img, pts=fr.pts)
                 if panel_sink is not None:
                     panel_sink.write(four_panel(fr.image, img), pts=fr.pts)
 
@@ -264,7 +273,8 @@ class Stabilizer(pipeline.Stabilizer):
 
     Examples
     --------
-    >>> import numpy as np
+    >>> import cv2
+import numpy as np
     >>> from steadyframe import Stabilizer
     >>> stab = Stabilizer(lookahead=2, radius=4)
     >>> rng = np.random.default_rng(0)

@@ -92,11 +92,16 @@ def plan_path(motions: np.ndarray, size: tuple[int, int], cfg: Config) -> PathPl
 
 def analyze_frames(frames: Iterable, cfg: Config, size: tuple[int, int], *,
                    progress: Progress = _no_progress, total: int | None = None) -> list[FrameReport]:
-    """Pass 1: one report per frame of ``frames`` (objects with ``image``, ``index``, ``time``)."""
+    """Pass 1: one report per frame of ``frames`` (objects with ``image``, ``index``, ``time``).
+
+    Frames with a ``luma`` attribute (:class:`steadyframe.io.Frame`) are
+    analysed from it, so that planes decoded as I420 need no conversion.
+    """
     analyzer = MotionAnalyzer(cfg, *size)
     reports: list[FrameReport] = []
     for n, fr in enumerate(frames):
-        reports.append(analyzer.analyze(fr.image, n, fr.time))
+        luma = getattr(fr, "luma", None)
+        reports.append(analyzer.analyze(fr.image if luma is None else luma, n, fr.time))
         progress("analyze", n + 1, total)
     return reports
 
@@ -135,7 +140,7 @@ def _roughness(track: np.ndarray) -> float:
 def summarize(reports: list[FrameReport], plan: PathPlan, size: tuple[int, int], *,
               seconds: float, channel: str) -> dict:
     """The run's one-screen summary (also the ``--json`` document)."""
-    from .metrics import motion_intensity
+    from .intensity import motion_intensity
 
     n = len(reports)
     statuses = {s.value: 0 for s in FitStatus}

@@ -20,7 +20,8 @@ import numpy as np
 
 from .types import OptionError
 
-__all__ = ["BORDERS", "warp_frame", "zoom_matrix", "required_zoom", "crop_zooms", "with_zoom"]
+__all__ = ["BORDERS", "warp_frame", "warp_i420", "chroma_matrix", "zoom_matrix", "required_zoom",
+           "crop_zooms", "with_zoom"]
 
 BORDERS: tuple[str, ...] = ("black", "replicate", "reflect", "crop", "adaptive")
 
@@ -40,10 +41,12 @@ def _border(border: str) -> int:
         raise OptionError(f"unknown border policy {border!r}; choose one of: {', '.join(BORDERS)}") from None
 
 
-def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None) -> np.ndarray:
+def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None, *,
+               fill: float = 0) -> np.ndarray:
     """``frame`` resampled so that input pixel ``x`` lands on output ``matrix @ x``.
 
-    Bilinear interpolation; the output has the input's size and dtype.
+    Bilinear interpolation; the output has the input's size and dtype; ``fill``
+    is the value of uncovered pixels with ``border="black"``.
     ``cv2.warpAffine`` is used when the matrix's last row is ``[0, 0, 1]``
     (up to a common factor), ``cv2.warpPerspective`` otherwise.  ``out``, when
     given, must have the frame's shape and dtype and receives the result.
@@ -65,7 +68,7 @@ def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray
         # pad by the margin the warp actually reaches, then warp with replicate.
         frame, M = _reflect_pad(frame, M)
         mode = cv2.BORDER_REPLICATE
-    kw = dict(flags=cv2.INTER_LINEAR, borderMode=mode, borderValue=0)
+    kw = dict(flags=cv2.INTER_LINEAR, borderMode=mode, borderValue=fill)
     scale = max(abs(M[2, 0]), abs(M[2, 1]))
     if scale <= 1e-12 * max(1.0, abs(M[2, 2])) and M[2, 2] != 0:
         res = cv2.warpAffine(frame, M[:2] / M[2, 2], (w, h), dst=out, **kw)
@@ -76,6 +79,54 @@ def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray
             out[...] = res.reshape(out.shape)
         return out
     return res if res.shape == shape else res.reshape(shape)
+
+
+#: Chroma sample position of 4:2:0 video in luma pixels (H.264's default
+#: "left" siting: co-sited with even luma columns, midway between luma rows).
+_CHROMA_SITE = (0.0, 0.5)
+
+
+def chroma_matrix(matrix) -> np.ndarray:
+    """The 3x3 warp of the 4:2:0 chroma planes that matches ``matrix`` on luma.
+
+    A chroma sample at ``(u, v)`` sits at luma position ``(2u + ox, 2v + oy)``
+    (:data:`_CHROMA_SITE`), so the chroma warp is ``A^-1 @ matrix @ A`` with
+    ``A`` that map.
+    """
+    ox, oy = _CHROMA_SITE
+    A = np.array([[2.0, 0.0, ox], [0.0, 2.0, oy], [0.0, 0.0, 1.0]])
+    A_inv = np.array([[0.5, 0.0, -ox / 2], [0.0, 0.5, -oy / 2], [0.0, 0.0, 1.0]])
+    M = np.asarray(matrix, dtype=np.float64)
+    if M.shape == (2, 3):
+        M = np.vstack([M, [0.0, 0.0, 1.0]])
+    return A_inv @ M @ A
+
+
+def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None) -> np.ndarray:
+    """Packed I420 planes ``(H * 3 // 2, W)`` warped as :func:`warp_frame` warps BGR.
+
+    Luma is warped by ``matrix`` and each chroma plane by
+    :func:`chroma_matrix`; ``black`` borders are video black (Y 16, U = V = 128,
+    limited range).  ``H`` and ``W`` must be even.  The result decodes to what
+    warping the BGR picture gives, up to chroma resampling.
+    """
+    if yuv.ndim != 2 or (2 * yuv.shape[0]) % 3 or yuv.shape[1] % 2 or (2 * yuv.shape[0] // 3) % 2:
+        raise ValueError(f"expected packed I420 planes (H*3/2, W) with even H and W, got {yuv.shape}")
+    h, w = yuv.shape[0] * 2 // 3, yuv.shape[1]
+    if out is None:
+        out = np.empty_like(yuv)
+    elif out.shape != yuv.shape or out.dtype != yuv.dtype or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous {yuv.shape} {yuv.dtype} array, got {out.shape} {out.dtype}")
+    warp_frame(yuv[:h], matrix, border, out[:h], fill=16)
+    Mc = chroma_matrix(matrix)
+    src_flat = np.ascontiguousarray(yuv).reshape(-1)
+    dst_flat = out.reshape(-1)  # a view: ``out`` is C-contiguous (empty_like, or checked below)
+    n = (h // 2) * (w // 2)
+    for k in range(2):
+        lo = h * w + k * n
+        plane = src_flat[lo:lo + n].reshape(h // 2, w // 2)
+        warp_frame(plane, Mc, border, dst_flat[lo:lo + n].reshape(h // 2, w // 2), fill=128)
+    return out
 
 
 def _reflect_pad(frame: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

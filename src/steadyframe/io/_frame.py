@@ -11,7 +11,6 @@ import numpy as np
 __all__ = ["Frame", "VideoInfo", "rotate_upright", "normalize_rotation"]
 
 
-@dataclass(frozen=True, eq=False)
 class Frame:
     """One decoded, upright video frame.
 
@@ -20,6 +19,8 @@ class Frame:
     image : (H, W, 3) uint8 ndarray
         BGR pixels, C-contiguous, already rotated upright (display rotation
         applied), so ``image.shape[:2] == (source.height, source.width)``.
+        For a frame decoded as planes (``yuv`` set) the BGR image is converted
+        on first access and kept.
     index : int
         0-based position of the frame in the source (counts from the first
         frame of the source, also when ``open_source(start=...)`` skipped some).
@@ -28,12 +29,50 @@ class Frame:
         in the container (not shifted to start at 0); None when unknown.
     time : float or None
         ``pts * time_base`` in seconds; None when unknown.
+    yuv : (H * 3 // 2, W) uint8 ndarray or None
+        The decoded picture as packed I420 planes (Y, then U, then V; 4:2:0,
+        limited-range BT.601 as H.264 stores it), when the source was read with
+        ``planes=True`` and the picture allowed it (yuv420p, even size, no
+        display rotation); None otherwise.
     """
 
-    image: np.ndarray
-    index: int
-    pts: int | None = None
-    time: float | None = None
+    __slots__ = ("_image", "index", "pts", "time", "yuv")
+
+    def __init__(self, image: np.ndarray | None, index: int, pts: int | None = None,
+                 time: float | None = None, yuv: np.ndarray | None = None):
+        if image is None and yuv is None:
+            raise ValueError("a Frame needs an image or yuv planes")
+        self._image = image
+        self.index = index
+        self.pts = pts
+        self.time = time
+        self.yuv = yuv
+
+    @property
+    def image(self) -> np.ndarray:
+        if self._image is None:
+            self._image = cv2.cvtColor(self.yuv, cv2.COLOR_YUV2BGR_I420)
+        return self._image
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)`` of the picture."""
+        if self.yuv is not None:
+            return self.yuv.shape[0] * 2 // 3, self.yuv.shape[1]
+        return self._image.shape[:2]
+
+    @property
+    def luma(self) -> np.ndarray:
+        """A grey (H, W) uint8 view of the picture: the Y plane when decoded as
+        planes (no conversion), else the BGR image converted to grey."""
+        if self.yuv is not None:
+            return self.yuv[: self.yuv.shape[0] * 2 // 3]
+        return cv2.cvtColor(self._image, cv2.COLOR_BGR2GRAY)
+
+    def __repr__(self) -> str:
+        h, w = self.shape
+        kind = "yuv420p" if self.yuv is not None else "bgr24"
+        return f"Frame(index={self.index}, pts={self.pts}, time={self.time}, {w}x{h} {kind})"
 
 
 @dataclass(frozen=True)

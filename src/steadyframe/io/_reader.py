@@ -75,10 +75,21 @@ class VideoSource:
         A file can be iterated again (it is re-opened); a live source only once.
         Each new pass clears ``decode_errors``.
         """
+        return self.frames()
+
+    def frames(self, *, planes: bool = False) -> Iterator[Frame]:
+        """Yield frames from ``start`` to the end, as iterating the source does.
+
+        ``planes=True`` asks for the decoded pictures as I420 planes
+        (``Frame.yuv``) instead of BGR where the picture allows it (yuv420p,
+        even size, no display rotation); ``Frame.image`` then converts on
+        demand.  It saves the colour conversions of a decode -> warp -> encode
+        chain.
+        """
         if self._closed:
             raise ValueError(f"{self.path}: source is closed")
         self.decode_errors = []
-        return self._backend.frames(self.start, self.decode_errors)
+        return self._backend.frames(self.start, self.decode_errors, planes)
 
     def close(self) -> None:
         """Release the file or device (idempotent)."""

@@ -191,7 +191,7 @@ class PyAVFileSource:
             yield from frames
 
     # -- iteration
-    def frames(self, start: int, errors: list[str]) -> Iterator[Frame]:
+    def frames(self, start: int, errors: list[str], planes: bool = False) -> Iterator[Frame]:
         if self._consumed:
             if self._live:
                 raise InputError(f"{self.src}: a live stream can be iterated only once")
@@ -211,22 +211,27 @@ class PyAVFileSource:
         tb = self._stream.time_base
         index = -1
         last_time = None
+        planes_ok = planes and rot == 0 and cw % 2 == 0 and ch % 2 == 0
         for vf in decoded:
             index += 1
             if index < start:
                 continue
+            yuv = image = None
             if vf.width != cw or vf.height != ch:  # mid-stream size change: keep one size
                 image = vf.to_ndarray(format="bgr24", width=cw, height=ch)
+            elif planes_ok and vf.format.name == "yuv420p":
+                yuv = vf.to_ndarray()  # packed I420, no colour conversion
             else:
                 image = vf.to_ndarray(format="bgr24")
-            image = rotate_upright(image, rot)
+            if image is not None:
+                image = rotate_upright(image, rot)
             pts = vf.pts if vf.pts is not None else vf.best_effort_timestamp
             t = float(pts * tb) if pts is not None and tb is not None else None
             if t is not None:
                 last_time = t
             if vf.is_corrupt:
                 errors.append(f"frame {index} decoded with errors")
-            yield Frame(image, index, pts, t)
+            yield Frame(image, index, pts, t, yuv)
         n = index + 1
         declared = self.info.frame_count
         if declared is not None and n < declared:
@@ -295,7 +300,7 @@ class ImageFolderSource:
             duration=len(files) / fps,
         )
 
-    def frames(self, start: int, errors: list[str]) -> Iterator[Frame]:
+    def frames(self, start: int, errors: list[str], planes: bool = False) -> Iterator[Frame]:
         w, h = self.info.width, self.info.height
         for i in range(max(0, start), len(self.files)):
             f = self.files[i]
@@ -348,7 +353,7 @@ class CaptureSource:
             duration=None,
         )
 
-    def frames(self, start: int, errors: list[str]) -> Iterator[Frame]:
+    def frames(self, start: int, errors: list[str], planes: bool = False) -> Iterator[Frame]:
         index, last = 0, -1
         img = self._first
         self._first = None

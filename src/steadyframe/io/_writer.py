@@ -346,18 +346,46 @@ class VideoSink:
             img = cv2.copyMakeBorder(img, 0, self.encoded_height - self.height, 0,
                                      self.encoded_width - self.width, cv2.BORDER_REPLICATE)
         img = np.ascontiguousarray(img)
-        if pts is None:
-            pts = 0 if self._last_pts is None else self._last_pts + self._step
-        else:
-            pts = int(pts)
-            if self._last_pts is not None and pts <= self._last_pts:
-                pts = self._last_pts + 1
         if self.pix_fmt == "yuv420p":
             # OpenCV's BT.601 conversion: 2-3x faster than swscale here, and it
             # releases the GIL so it overlaps with analysis in the other thread
             frame = av.VideoFrame.from_ndarray(cv2.cvtColor(img, cv2.COLOR_BGR2YUV_I420), format="yuv420p")
         else:
             frame = av.VideoFrame.from_ndarray(img, format="bgr24")
+        self._encode(frame, pts)
+
+    @property
+    def takes_i420(self) -> bool:
+        """Whether :meth:`write_i420` stores planes as given (no conversion)."""
+        return self.pix_fmt == "yuv420p" and (self.encoded_width, self.encoded_height) == (self.width, self.height)
+
+    def write_i420(self, yuv: np.ndarray, pts: int | None = None) -> None:
+        """Encode one frame given as packed I420 planes ``(height * 3 // 2, width)``.
+
+        Limited-range BT.601 planes, as :attr:`Frame.yuv <steadyframe.io.Frame>`
+        holds them.  Stored as they are when :attr:`takes_i420`, else
+        converted to BGR and written by :meth:`write`.  ``pts`` as for
+        :meth:`write`.
+        """
+        if self._done:
+            raise ValueError(f"{self.path}: sink is closed")
+        yuv = np.asarray(yuv)
+        if (yuv.dtype != np.uint8 or yuv.shape != (self.height * 3 // 2, self.width)
+                or self.height % 2 or self.width % 2):
+            raise ValueError(f"expected ({self.height * 3 // 2}, {self.width}) uint8 I420 planes, "
+                             f"got {yuv.shape} {yuv.dtype}")
+        if not self.takes_i420:
+            self.write(cv2.cvtColor(yuv, cv2.COLOR_YUV2BGR_I420), pts)
+            return
+        self._encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(yuv), format="yuv420p"), pts)
+
+    def _encode(self, frame, pts: int | None) -> None:
+        if pts is None:
+            pts = 0 if self._last_pts is None else self._last_pts + self._step
+        else:
+            pts = int(pts)
+            if self._last_pts is not None and pts <= self._last_pts:
+                pts = self._last_pts + 1
         frame.pts = pts
         frame.time_base = self.time_base
         t = float(pts * self.time_base)

@@ -265,7 +265,7 @@ class LiveStabilizer:
 
     def stats(self) -> dict:
         """Live figures: frames, fps in/out, latency (ms), inliers, intensity ..."""
-        from ..metrics import motion_intensity
+        from ..intensity import motion_intensity
 
         with self._lock:
             lat = np.asarray(self._latencies, float) * 1000.0

@@ -109,7 +109,7 @@ from ._bundled import (LOW_BAND, MIN_MATCHES, MIN_MOTIONS, RANSAC_PX, SIFT_RATIO
 from ._common import black_border_fraction, valid_mask
 from ._frames import (PSNR_CAP, SSIM_SIGMA, SSIM_WIN, compare_series, edge_density,
                       interframe_series, itf, mse, psnr, psnr_capped, sharpness, ssim)
-from ._intensity import (INTENSITY_BOUNDS, intensity_segments, motion_displacements,
+from ..intensity import (INTENSITY_BOUNDS, intensity_segments, motion_displacements,
                          motion_intensity)
 from ._registration import CORNER_TOL_PX, corner_error, registration_stats, rmscd
 

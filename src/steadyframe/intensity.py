@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..types import InputError
+from .types import InputError
 
 __all__ = ["INTENSITY_BOUNDS", "motion_intensity", "intensity_segments",
            "motion_displacements"]
