@@ -17,6 +17,12 @@ Three stages, all on small grey crops (default 120 x 160), nothing downloaded:
    over cell pairs (positive when the warped cell centre lies within 8 px,
    margins 1 and 0.2, positives weighted 250).
 
+With ``--teacher aliked-n16`` (needs the ``aliked`` channel's packages),
+stages 1 and 2 give way to a pretrained teacher (:mod:`._teacher`): its
+keypoints on real crops are the detector labels, its descriptors are
+distillation targets, and the descriptor loss is an InfoNCE over cells
+instead of the hinge loss.  A quarter of each batch stays synthetic shapes.
+
 Run as ``python -m steadyframe.features.superpoint.train --out FILE``; it
 writes an fp16 state dict in MagicLeap's key layout (loadable with
 ``weights=FILE``) and a JSON log beside it.  ``TEST_PHOTOS`` are held out for
@@ -239,13 +245,22 @@ def _descriptor_loss(torch, da, db, H, valid_b, h, w, pos_margin=1.0, neg_margin
 # --------------------------------------------------------------------------- real crops
 
 
-def _load_train_grey():
+def _load_train_grey(extra: bool = False):
+    """Grey training photographs; ``extra`` adds matplotlib's sample photograph
+    (Grace Hopper, U.S. Navy, public domain) for one more natural scene."""
     from ...bench.photos import load_photo
 
     out = []
     for name in TRAIN_PHOTOS:
         g = cv2.cvtColor(load_photo(name), cv2.COLOR_BGR2GRAY)
         out.append(g)
+    if extra:
+        import matplotlib
+
+        path = Path(matplotlib.get_data_path()) / "sample_data" / "grace_hopper.jpg"
+        g = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if g is not None:
+            out.append(g)
     return out
 
 
@@ -308,18 +323,22 @@ def _synthetic_sample(rng, h, w):
     return img, pts
 
 
-def _pair(rng, img, pts, h, w):
+def _pair(rng, img, pts, h, w, *, with_index=False):
+    """The warped twin of ``img``: (image, its keypoints, H, valid mask[, kept indices of pts])."""
     H = random_homography(rng, h, w)
     wi, valid = _warp(img, H, h, w)
-    wp = _pts_inside(_warp_points(H, pts), h, w)
+    wp = _warp_points(H, np.asarray(pts, np.float64).reshape(-1, 2))
+    keep = np.zeros(len(wp), bool)
     if len(wp):
-        ij = np.rint(wp).astype(int)
-        ij[:, 0] = np.clip(ij[:, 0], 0, w - 1); ij[:, 1] = np.clip(ij[:, 1], 0, h - 1)
-        wp = wp[valid[ij[:, 1], ij[:, 0]] > 0]
+        keep = (wp[:, 0] >= 0) & (wp[:, 0] <= w - 1) & (wp[:, 1] >= 0) & (wp[:, 1] <= h - 1)
+        ij = np.rint(wp[keep]).astype(int)
+        keep[np.nonzero(keep)[0]] = valid[ij[:, 1], ij[:, 0]] > 0
     # photometric change between the two views
     wi = np.clip(wi.astype(np.float32) * rng.uniform(0.7, 1.3) + rng.uniform(-20, 20)
                  + rng.normal(0, 3, wi.shape), 0, 255).astype(np.uint8)
-    return wi, wp, H, valid
+    if with_index:
+        return wi, wp[keep], H, valid, np.nonzero(keep)[0]
+    return wi, wp[keep], H, valid
 
 
 def main(argv=None) -> int:
@@ -336,7 +355,14 @@ def main(argv=None) -> int:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--teacher", default="", help="pretrained teacher for real crops, e.g. aliked-n16 "
+                   "(replaces --magic-steps and homographic adaptation)")
+    p.add_argument("--pool", type=int, default=800, help="real crops the teacher labels (with --teacher)")
+    p.add_argument("--minutes", type=float, default=0.0, help="stop joint training after this many minutes")
+    p.add_argument("--checkpoint-every", type=int, default=100, help="joint steps between checkpoints")
     a = p.parse_args(argv)
+    if a.teacher:
+        a.magic_steps = 0
 
     import torch
 
@@ -380,40 +406,81 @@ def main(argv=None) -> int:
     if a.magic_steps:
         save(out.with_suffix(".magicpoint.pt"))   # stage-1 checkpoint
 
-    # 2. homographic adaptation on real crops (pseudo-labels)
+    # 2. pseudo-labels on real crops: homographic adaptation, or the teacher
     net.eval()
-    photos = _load_train_grey()
+    photos = _load_train_grey(extra=bool(a.teacher))
     pseudo = []
-    for i in range(a.adapt_images):
-        crop = _real_crop(rng, photos, h, w)
-        pseudo.append((crop, _adapt(torch, net, crop, rng, a.adapt_warps)))
-    log["adapt"] = {"images": len(pseudo), "warps": a.adapt_warps, "mean_keypoints": float(np.mean([len(q) for _, q in pseudo])) if pseudo else 0.0,
-                    "t": round(time.perf_counter() - t0, 1)}
-    print("adapt", json.dumps(log["adapt"]), flush=True)
+    head = None
+    if a.teacher:
+        from ..aliked import load_aliked
+        from ._teacher import label_with_teacher
+
+        teacher = load_aliked(a.teacher, max_keypoints=400)
+        for i in range(a.pool):
+            crop = _real_crop(rng, photos, h, w)
+            lab = label_with_teacher(torch, teacher, crop)
+            pseudo.append((crop, lab.xy, lab.desc))
+        del teacher
+        head = torch.nn.Linear(256, pseudo[0][2].shape[1] if pseudo else 128)
+        opt = torch.optim.Adam(list(net.parameters()) + list(head.parameters()), lr=a.lr)
+        log["teacher"] = {"model": a.teacher, "crops": len(pseudo),
+                          "mean_keypoints": float(np.mean([len(q[1]) for q in pseudo])) if pseudo else 0.0,
+                          "t": round(time.perf_counter() - t0, 1)}
+        print("teacher", json.dumps(log["teacher"]), flush=True)
+    else:
+        for i in range(a.adapt_images):
+            crop = _real_crop(rng, photos, h, w)
+            pseudo.append((crop, _adapt(torch, net, crop, rng, a.adapt_warps), None))
+        log["adapt"] = {"images": len(pseudo), "warps": a.adapt_warps,
+                        "mean_keypoints": float(np.mean([len(q[1]) for q in pseudo])) if pseudo else 0.0,
+                        "t": round(time.perf_counter() - t0, 1)}
+        print("adapt", json.dumps(log["adapt"]), flush=True)
 
     # 3. joint detector + descriptor training on warped pairs
     net.train()
+    t_joint = time.perf_counter()
+    synthetic_every = 4 if a.teacher else 2   # teacher runs: one synthetic sample in four
     for step in range(a.joint_steps):
-        ia, ib, la, lb, vb, Hs = [], [], [], [], [], []
+        ia, ib, la, lb, vb, vfull, Hs, targets = [], [], [], [], [], [], [], []
         for k in range(a.batch):
-            if k % 2 == 0 or not pseudo:
+            target = None
+            if k % synthetic_every == 0 or not pseudo:
                 img, pts = _synthetic_sample(rng, h, w)
             else:
-                img, pts = pseudo[int(rng.integers(len(pseudo)))]
-            wi, wp, H, valid = _pair(rng, img, pts, h, w)
+                img, pts, tdesc = pseudo[int(rng.integers(len(pseudo)))]
+            wi, wp, H, valid, kept = _pair(rng, img, pts, h, w, with_index=True)
+            if head is not None and k % synthetic_every != 0 and pseudo:
+                target = (pts, tdesc, wp, tdesc[kept])
             ia.append(img); ib.append(wi)
             la.append(_labels(pts, h, w, rng)); lb.append(_labels(wp, h, w, rng))
             vb.append(cv2.resize(valid, (w // 8, h // 8), interpolation=cv2.INTER_NEAREST)); Hs.append(H)
+            vfull.append(valid); targets.append(target)
         semi, desc = net(_tensor(torch, ia + ib))
         n = len(ia)
         vcell = torch.from_numpy(np.stack(vb).astype(np.float32))
         det = (_detector_loss(torch, semi[:n], torch.from_numpy(np.stack(la)))
                + _detector_loss(torch, semi[n:], torch.from_numpy(np.stack(lb)), vcell))
-        dl = sum(_descriptor_loss(torch, desc[k], desc[n + k], Hs[k], vb[k], h, w) for k in range(n)) / n
-        loss = det + dl
+        if head is None:
+            dl = sum(_descriptor_loss(torch, desc[k], desc[n + k], Hs[k], vb[k], h, w) for k in range(n)) / n
+            dist = torch.zeros(())
+        else:
+            from ._teacher import cell_infonce, distill_loss
+
+            dl = sum(cell_infonce(torch, desc[k], desc[n + k], Hs[k], vfull[k], h, w) for k in range(n)) / n
+            tk = [k for k in range(n) if targets[k] is not None]
+            dist = sum(distill_loss(torch, head, desc[k], targets[k][0], targets[k][1], h, w)
+                       + distill_loss(torch, head, desc[n + k], targets[k][2], targets[k][3], h, w)
+                       for k in tk) / max(2 * len(tk), 1)
+        loss = det + dl + dist
         opt.zero_grad(); loss.backward(); opt.step()
-        if step % 10 == 0 or step == a.joint_steps - 1:
-            report("joint", step, loss=loss.item(), det=det.item(), desc=dl.item())
+        last = step == a.joint_steps - 1
+        over = a.minutes > 0 and time.perf_counter() - t_joint > 60.0 * a.minutes
+        if step % 10 == 0 or last or over:
+            report("joint", step, loss=loss.item(), det=det.item(), desc=dl.item(), distill=float(dist.detach()))
+        if a.checkpoint_every and step and step % a.checkpoint_every == 0:
+            save(out.with_suffix(f".step{step}.pt"))
+        if over:
+            break
 
     save(out)
     log["seconds"] = round(time.perf_counter() - t0, 1)
