@@ -168,7 +168,7 @@ def _cmd_demo(args) -> int:
 
 #: modules that add subcommands: each defines ``add_parsers(subparsers)`` and sets
 #: ``func`` on its parsers; errors are SteadyframeError subclasses, as here.
-_COMMAND_MODULES: tuple[str, ...] = ("._cli_measure", "._cli_live", "._cli_bench")
+_COMMAND_MODULES: tuple[str, ...] = ("._cli_measure", "._cli_live", "._cli_bench", "._cli_train")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -40,7 +40,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-__all__ = ["TRAIN_PHOTOS", "TEST_PHOTOS", "synthetic_shapes", "random_homography", "main"]
+__all__ = ["TRAIN_PHOTOS", "TEST_PHOTOS", "synthetic_shapes", "random_homography", "load_user_grey", "main"]
 
 #: Photographs used for homographic adaptation and joint training.
 TRAIN_PHOTOS = ("brick", "grass", "gravel", "moon", "retina", "coins", "text", "page",
@@ -264,6 +264,34 @@ def _load_train_grey(extra: bool = False):
     return out
 
 
+def load_user_grey(images=None, video=None, *, max_frames: int = 300, min_size=(160, 120)) -> list:
+    """Grey training pictures from a folder of images or from a video (``max_frames``
+    frames spread over it), for fine-tuning on a user's own footage.
+
+    Raises InputError (one line) when the source is missing or gives no picture
+    of at least ``min_size`` (w, h).
+    """
+    from ...io import open_source
+    from ...types import InputError
+
+    out = []
+    src = images if images else video
+    if not src:
+        return out
+    with open_source(src) as s:
+        n = s.frame_count or max_frames
+        step = max(1, n // max_frames)
+        for i, fr in enumerate(s):
+            if i % step == 0:
+                out.append(fr.luma.copy())
+                if len(out) >= max_frames:
+                    break
+    out = [g for g in out if g.shape[1] >= min_size[0] and g.shape[0] >= min_size[1]]
+    if not out:
+        raise InputError(f"{src}: no picture of at least {min_size[0]}x{min_size[1]} px to train on")
+    return out
+
+
 def _real_crop(rng, photos, h, w):
     g = photos[int(rng.integers(len(photos)))]
     s = rng.uniform(max(h / g.shape[0], w / g.shape[1]) * 1.05, 1.0) if min(g.shape) > max(h, w) else 1.0
@@ -360,8 +388,11 @@ def main(argv=None) -> int:
     p.add_argument("--pool", type=int, default=800, help="real crops the teacher labels (with --teacher)")
     p.add_argument("--minutes", type=float, default=0.0, help="stop joint training after this many minutes")
     p.add_argument("--checkpoint-every", type=int, default=100, help="joint steps between checkpoints")
+    p.add_argument("--images", default="", help="train on this folder of images instead of the bundled photographs")
+    p.add_argument("--video", default="", help="train on frames of this video instead of the bundled photographs")
+    p.add_argument("--max-frames", type=int, default=300, help="pictures taken from --images/--video")
     a = p.parse_args(argv)
-    if a.teacher:
+    if a.teacher or a.images or a.video:
         a.magic_steps = 0
 
     import torch
@@ -408,7 +439,10 @@ def main(argv=None) -> int:
 
     # 2. pseudo-labels on real crops: homographic adaptation, or the teacher
     net.eval()
-    photos = _load_train_grey(extra=bool(a.teacher))
+    if a.images or a.video:
+        photos = load_user_grey(a.images or None, a.video or None, max_frames=a.max_frames, min_size=(w, h))
+    else:
+        photos = _load_train_grey(extra=bool(a.teacher))
     pseudo = []
     head = None
     if a.teacher:
