@@ -7,11 +7,12 @@ Prints Markdown tables to stdout (progress goes to stderr):
 
 1. Milliseconds per frame by stage for each channel (klt, orb, sift, akaze),
    measured by running the stages one after another with the library's own
-   functions on the same h264 input: decode (``steadyframe.io.open_source``),
+   functions on the same h264 input: decode (``steadyframe.io.open_source``,
+   I420 planes as ``stabilize`` decodes them),
    analysis prepare / features / fit / fallback (``MotionAnalyzer``'s
    per-frame ``timings_ms``), analysis overhead (analysis wall time not in
    those), smoothing + planning (``pipeline.plan_path``), warp
-   (``pipeline.render_frames``) and encode (``steadyframe.io.VideoSink``, h264,
+   (``pipeline.warp_picture``) and encode (``steadyframe.io.VideoSink``, h264,
    the default crf/preset).  The stages run unthreaded here, so their sum is
    the serial cost; ``stabilize`` overlaps decode and encode in threads.
 2. End-to-end fps of ``steadyframe.api.stabilize`` (h264 in, h264 out, default
@@ -69,7 +70,7 @@ def run_stages(src: str, cfg, tmp: Path) -> dict:
     t = {}
     t0 = time.perf_counter()
     with open_source(src) as source:
-        frames = list(source)
+        frames = list(source.frames(planes=True))  # as stabilize() decodes
         size, fps, tb = (source.width, source.height), source.fps, source.time_base
     t["decode"] = time.perf_counter() - t0
     n = len(frames)
@@ -86,17 +87,19 @@ def run_stages(src: str, cfg, tmp: Path) -> dict:
     plan = pipeline.plan_path(motions, size, cfg)
     t["smooth+plan"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    warped = [img for _, img in pipeline.render_frames(frames, plan, cfg)]
-    t["warp"] = time.perf_counter() - t0
-
     dst = tmp / "stages.mp4"
-    t0 = time.perf_counter()
+    border = pipeline._render_border(cfg.render.border)
     with VideoSink(dst, width=size[0], height=size[1], fps=fps, time_base=tb, codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset) as sink:
-        for fr, img in zip(frames, warped):
-            sink.write(img, pts=fr.pts)
-    t["encode"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        last = len(plan.correction) - 1
+        warped = [pipeline.warp_picture(fr, plan.correction[min(i, last)], border, planes=sink.takes_i420)
+                  for i, fr in enumerate(frames)]
+        t["warp"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for fr, (img, is_planes) in zip(frames, warped):
+            (sink.write_i420 if is_planes else sink.write)(img, pts=fr.pts)
+        t["encode"] = time.perf_counter() - t0
     fell_back = sum(1 for r in reports if r.fell_back)
     return {"seconds": t, "frames": n, "fell_back": fell_back}
 
@@ -121,9 +124,15 @@ def run_transcode_sf(src: str, dst: Path, cfg) -> dict:
     with open_source(src) as source, VideoSink(
             dst, width=source.width, height=source.height, fps=source.fps, time_base=source.time_base,
             codec=cfg.render.codec, crf=cfg.render.crf, preset=cfg.render.preset) as sink:
-        writer = BackgroundWriter(lambda fr: sink.write(fr.image, pts=fr.pts), depth=6)
+        def write(fr):
+            if fr.yuv is not None and sink.takes_i420:
+                sink.write_i420(fr.yuv, pts=fr.pts)
+            else:
+                sink.write(fr.image, pts=fr.pts)
+
+        writer = BackgroundWriter(write, depth=6)
         try:
-            for fr in prefetch(source):
+            for fr in prefetch(source.frames(planes=True)):
                 writer.submit(fr)
                 n += 1
         finally:

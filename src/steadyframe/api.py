@@ -227,7 +227,6 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stag
     written atomically: on any exception neither replaces an existing file.
     """
     from .viz import four_panel
-    from .warp import warp_i420
 
     w, h = size
     border = pipeline._render_border(cfg.render.border)
@@ -241,12 +240,11 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stag
         try:
             def write(item):
                 fr, correction = item
-                if fr.yuv is not None and sink.takes_i420:
-                    planes = warp_i420(fr.yuv, correction, border)
-                    sink.write_i420(planes, pts=fr.pts)
-                    img = cv2.cvtColor(planes, cv2.COLOR_YUV2BGR_I420) if panel_sink is not None else None
+                img, is_planes = pipeline.warp_picture(fr, correction, border, planes=sink.takes_i420)
+                if is_planes:
+                    sink.write_i420(img, pts=fr.pts)
+                    img = cv2.cvtColor(img, cv2.COLOR_YUV2BGR_I420) if panel_sink is not None else None
                 else:
-                    img = pipeline.warp_frame(fr.image, correction, border)
                     sink.write(img, pts=fr.pts)
                 if panel_sink is not None:
                     panel_sink.write(four_panel(fr.image, img), pts=fr.pts)

@@ -25,7 +25,7 @@ from .smoothing import make_smoother
 from .trajectory import accumulate, clamp_corrections, corrections, from_params, to_params
 from .transforms_log import TransformsLog
 from .types import FitStatus, FrameReport, OptionError
-from .warp import crop_zooms, required_zoom, warp_frame, zoom_matrix
+from .warp import crop_zooms, required_zoom, warp_frame, warp_i420, zoom_matrix
 
 __all__ = [
     "PathPlan",
@@ -104,6 +104,15 @@ def analyze_frames(frames: Iterable, cfg: Config, size: tuple[int, int], *,
         reports.append(analyzer.analyze(fr.image if luma is None else luma, n, fr.time))
         progress("analyze", n + 1, total)
     return reports
+
+
+def warp_picture(fr, correction: np.ndarray, border: str, *, planes: bool) -> tuple[np.ndarray, bool]:
+    """A source frame warped by ``correction``: ``(I420 planes, True)`` when the
+    frame carries planes (``fr.yuv``) and ``planes`` is true, else ``(BGR image, False)``."""
+    yuv = getattr(fr, "yuv", None)
+    if planes and yuv is not None:
+        return warp_i420(yuv, correction, border), True
+    return warp_frame(fr.image, correction, border), False
 
 
 def render_frames(frames: Iterable, plan: PathPlan, cfg: Config) -> Iterator[tuple[object, np.ndarray]]:
