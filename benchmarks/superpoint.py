@@ -1,6 +1,6 @@
 """SuperPoint beside ORB / SIFT / AKAZE / KLT: repeatability, homography accuracy, speed.
 
-    nice -n 19 .venv/bin/python benchmarks/superpoint.py [--weights FILE] [--threads 1] [--json out.json]
+    .venv/bin/python benchmarks/superpoint.py [--weights FILE] [--threads 2] [--json out.json]
 
 1. **Held-out warped pairs**: each photograph in
    ``steadyframe.features.superpoint.train.TEST_PHOTOS`` (never used in training)
@@ -18,11 +18,22 @@
      the fraction of pairs under 1 / 3 / 5 px and the median error.
 
 2. **Speed at 640x480**: 40 frames of a held-out photo with random shake, each
-   prepared as the pipeline does (grey, analysis width 480, Gaussian denoise),
-   then ``channel.step``; ms per frame for preparation, the channel and the
-   robust fit (affine RANSAC), and fps of the three together.  SuperPoint plain
-   (analysis width, and ``deep_width`` 320 / 240) and hybrid (keyframe every
-   ``--interval`` frames), PyTorch CPU with ``--threads`` threads.
+   prepared as the pipeline does (grey, the default analysis width, Gaussian
+   denoise), then ``channel.step``; ms per frame for preparation, the channel
+   and the robust fit (affine RANSAC), and fps of the three together.
+   SuperPoint plain (analysis width, and ``deep_width`` 320), hybrid (keyframe
+   every ``--interval`` frames), each with PyTorch and, where onnxruntime is
+   installed, with the ONNX export (``deep_runtime="onnx"``); ALIKED where the
+   ``aliked`` extra is installed.  ``--threads`` threads for torch,
+   onnxruntime's default (all cores) for ONNX.
+
+3. **End to end**: ``steadyframe.api.stabilize`` on a synthetic 640x480
+   handheld-medium clip (``--e2e-frames``, h264 in and out) for klt, superpoint
+   plain and hybrid (torch and ONNX): fps and residual jitter against the
+   ideal clip, and the jitter of each mode relative to plain superpoint (the
+   issue's "hybrid within 10 %" target).
+
+Ends with the three tables in Markdown.
 """
 
 from __future__ import annotations
@@ -169,41 +180,134 @@ def bench_speed(args, modes):
     return out
 
 
+def _available(name: str) -> bool:
+    """Whether the channel (or ``onnx``: the ONNX runtime) can be built here."""
+    try:
+        if name == "onnx":
+            import onnx  # noqa: F401
+            import onnxruntime  # noqa: F401
+            return True
+        if name == "aliked":
+            from steadyframe.features.aliked import load_aliked
+
+            load_aliked("aliked-t16", 16)
+            return True
+    except Exception:  # noqa: BLE001 - missing optional packages
+        return False
+    return True
+
+
+def bench_e2e(args, modes):
+    """``stabilize`` on a synthetic 640x480 clip per mode: fps end to end and residual jitter."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import tempfile
+
+    import _common as C
+    from steadyframe.api import stabilize
+    from steadyframe.bench import SynthSpec, residual_jitter_files
+
+    spec = SynthSpec(size=(640, 480), n_frames=args.e2e_frames, jitter="handheld", intensity="medium",
+                     path="static", seed=11)
+    clip = C.synth_clip(spec)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, opts in modes:
+            dst = os.path.join(tmp, "out.mp4")
+            t0 = time.perf_counter()
+            r = stabilize(str(clip["shaky"]), dst, **opts)
+            secs = time.perf_counter() - t0
+            jit = residual_jitter_files(dst, str(clip["ideal"])).rms_px
+            out[label] = {"fps": r.summary["frames_out"] / secs, "jitter_px": float(jit),
+                          "fell_back": r.summary["fell_back"], "frames": r.summary["frames_out"]}
+            print(f"  {label:34s} {out[label]['fps']:6.2f} fps  jitter {jit:.3f} px  "
+                  f"fell back {r.summary['fell_back']}", flush=True)
+    return out
+
+
+def _tables(res) -> str:
+    def f(x, d=2):
+        return "-" if x is None else f"{x:.{d}f}"
+
+    lines = []
+    if "pairs" in res:
+        lines += ["", "Held-out warped pairs (repeatability, homography accuracy):", "",
+                  "| channel | repeatability | acc@1px | acc@3px | acc@5px | median corner err px |",
+                  "|---|---|---|---|---|---|"]
+        for k, r in res["pairs"].items():
+            lines.append(f"| {k} | {f(r['repeatability'], 3)} | {f(r['acc@1px'])} | {f(r['acc@3px'])} | "
+                         f"{f(r['acc@5px'])} | {f(r['median_corner_err'])} |")
+    if "speed" in res:
+        lines += ["", "Channel speed, 640x480 frames (ms per frame):", "",
+                  "| mode | analysis | prepare | channel | fit | fps |", "|---|---|---|---|---|---|"]
+        for k, r in res["speed"].items():
+            lines.append(f"| {k} | {r['analysis']} | {f(r['prepare_ms'])} | {f(r['channel_ms'])} | "
+                         f"{f(r['fit_ms'])} | {f(r['fps'])} |")
+    if "e2e" in res:
+        lines += ["", f"End to end (`stabilize`, 640x480 handheld medium, {res['e2e_frames']} frames, h264 in/out):", "",
+                  "| mode | fps | residual jitter px | jitter / plain superpoint | fell back |", "|---|---|---|---|---|"]
+        base = res["e2e"].get("superpoint", {}).get("jitter_px")
+        for k, r in res["e2e"].items():
+            ratio = r["jitter_px"] / base if base else None
+            lines.append(f"| {k} | {f(r['fps'])} | {f(r['jitter_px'], 3)} | {f(ratio)} | {r['fell_back']} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--weights", default="", help="SuperPoint state dict (default: the shipped weights)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--threads", type=int, default=2, help="torch / onnxruntime / OpenCV threads")
     p.add_argument("--size", type=int, nargs=2, default=(320, 240))
     p.add_argument("--pairs", type=int, default=5, help="homographies per held-out photo")
     p.add_argument("--frames", type=int, default=40)
+    p.add_argument("--e2e-frames", type=int, default=150, help="frames of the end-to-end clip")
     p.add_argument("--interval", type=int, default=5, help="hybrid keyframe interval")
     p.add_argument("--nms", default="fixed", choices=("none", "fixed", "adaptive"))
     p.add_argument("--skip-pairs", action="store_true")
     p.add_argument("--skip-speed", action="store_true")
+    p.add_argument("--skip-e2e", action="store_true")
     p.add_argument("--json", default="")
     args = p.parse_args(argv)
     import torch
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
+    have_onnx, have_aliked = _available("onnx"), _available("aliked")
     res = {"threads": args.threads, "load_average": os.getloadavg(), "torch": torch.__version__,
-           "opencv": cv2.__version__}
-    print(f"torch {torch.__version__}, {args.threads} thread(s), load average {os.getloadavg()[0]:.1f}")
+           "opencv": cv2.__version__, "e2e_frames": args.e2e_frames}
+    print(f"torch {torch.__version__}, {args.threads} thread(s), load average {os.getloadavg()[0]:.1f}; "
+          f"onnxruntime {'yes' if have_onnx else 'no'}, aliked {'yes' if have_aliked else 'no'}")
+    sp = {"weights": args.weights} if args.weights else {}
     if not args.skip_pairs:
         print(f"held-out warped pairs, {args.size[0]}x{args.size[1]}:")
-        res["pairs"] = bench_pairs(args, ["orb", "sift", "akaze", "klt", "superpoint",
-                                          ("superpoint deep_threshold=0.001", "superpoint",
-                                           {"deep_threshold": 0.001})])
+        names = ["orb", "sift", "akaze", "klt", "superpoint"]
+        if have_aliked:
+            names += [("aliked (n16)", "aliked", {"weights": "aliked-n16"}),
+                      ("aliked (t16)", "aliked", {"weights": "aliked-t16"})]
+        res["pairs"] = bench_pairs(args, names)
     if not args.skip_speed:
-        print("speed, 640x480 frames (analysis width 480):")
+        print("speed, 640x480 frames (analysis width 400):")
         modes = [("orb", "orb", {}), ("sift", "sift", {}), ("akaze", "akaze", {}), ("klt", "klt", {}),
                  ("superpoint", "superpoint", {}),
                  ("superpoint deep_width=320", "superpoint", {"deep_width": 320}),
-                 ("superpoint deep_width=240", "superpoint", {"deep_width": 240}),
-                 (f"superpoint hybrid N={args.interval}", "superpoint", {"hybrid_interval": args.interval}),
-                 (f"superpoint hybrid N={args.interval} w=320", "superpoint",
-                  {"hybrid_interval": args.interval, "deep_width": 320})]
+                 (f"superpoint hybrid N={args.interval}", "superpoint", {"hybrid_interval": args.interval})]
+        if have_onnx:
+            modes += [("superpoint onnx", "superpoint", {"deep_runtime": "onnx"}),
+                      (f"superpoint onnx hybrid N={args.interval}", "superpoint",
+                       {"deep_runtime": "onnx", "hybrid_interval": args.interval})]
+        if have_aliked:
+            modes += [("aliked (n16)", "aliked", {"weights": "aliked-n16"}),
+                      ("aliked (t16)", "aliked", {"weights": "aliked-t16"})]
         res["speed"] = bench_speed(args, modes)
+    if not args.skip_e2e:
+        print("end to end, stabilize():")
+        e2e = [("klt (default)", {}), ("superpoint", dict(channel="superpoint", **sp)),
+               (f"superpoint hybrid N={args.interval}", dict(channel="superpoint", hybrid_interval=args.interval, **sp))]
+        if have_onnx:
+            e2e += [("superpoint onnx", dict(channel="superpoint", deep_runtime="onnx", **sp)),
+                    (f"superpoint onnx hybrid N={args.interval}",
+                     dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=args.interval, **sp))]
+        res["e2e"] = bench_e2e(args, e2e)
+    print(_tables(res))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)

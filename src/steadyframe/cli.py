@@ -62,6 +62,13 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--crf", type=int, help="h264/hevc quality, 0-51 (default: 20)")
     g.add_argument("--no-audio", dest="keep_audio", action="store_false", default=None,
                    help="drop the audio stream")
+    d = p.add_argument_group("learned channels (superpoint, aliked)")
+    d.add_argument("--weights", metavar="FILE", help="superpoint weights (default: the shipped ones); "
+                   "aliked: the model name (aliked-n16, aliked-t16)")
+    d.add_argument("--hybrid-interval", type=int, metavar="N",
+                   help="superpoint: run the network every N frames, track with KLT in between")
+    d.add_argument("--deep-width", type=int, metavar="PX", help="network input width (default: the analysis width)")
+    d.add_argument("--deep-runtime", choices=["torch", "onnx"], help="superpoint: PyTorch or onnxruntime")
     o = p.add_argument_group("outputs")
     o.add_argument("--transforms", metavar="FILE", help="write the transforms log (.jsonl or .csv)")
     o.add_argument("--from-transforms", metavar="FILE", help="re-render from a transforms log, skipping analysis")
@@ -72,7 +79,8 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
 
 
 _OPTION_KEYS = ("channel", "model", "estimator", "smoother", "radius", "lookahead", "border", "max_zoom",
-                "scale", "analysis_width", "ratio", "matcher", "top_n", "reject_moving", "threshold", "codec", "crf", "keep_audio")
+                "scale", "analysis_width", "ratio", "matcher", "top_n", "reject_moving", "threshold", "codec", "crf", "keep_audio",
+                "weights", "hybrid_interval", "deep_width", "deep_runtime")
 
 
 def _progress_bar(quiet: bool):

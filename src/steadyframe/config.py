@@ -115,8 +115,11 @@ class ChannelConfig:
     deep_threshold : float
         ``superpoint`` only: heatmap probability a candidate keypoint must reach.
     deep_width : int
-        ``superpoint`` only: when > 0, the network sees the analysis frame
-        downscaled to at most this width (keypoints are mapped back).
+        ``superpoint`` / ``aliked``: when > 0, the network sees the analysis
+        frame downscaled to at most this width (keypoints are mapped back).
+    deep_runtime : {"torch", "onnx"}
+        ``superpoint`` only: run the network with PyTorch, or export it once to
+        ONNX and run it in onnxruntime (``pip install 'steadyframe[onnx]'``).
     """
 
     name: str = "klt"
@@ -142,6 +145,7 @@ class ChannelConfig:
     hybrid_interval: int = 0
     deep_threshold: float = 0.015
     deep_width: int = 0
+    deep_runtime: str = "torch"
 
     def __post_init__(self):
         _check(not isinstance(self.border, bool) and isinstance(self.border, (int, float))
@@ -173,6 +177,8 @@ class ChannelConfig:
         _check(not isinstance(self.deep_width, bool) and isinstance(self.deep_width, int)
                and (self.deep_width == 0 or 32 <= self.deep_width <= 8192),
                f"deep width must be 0 (off) or 32..8192 px, got {self.deep_width!r}")
+        _check(self.deep_runtime in ("torch", "onnx"),
+               f"unknown deep runtime {self.deep_runtime!r}; choose one of: onnx, torch")
 
 
 @dataclass(frozen=True)
@@ -356,6 +362,10 @@ _FLAT = {
     "ratio": ("channel", "ratio"),
     "mutual": ("channel", "mutual"),
     "top_n": ("channel", "top_n"),
+    "weights": ("channel", "weights"),
+    "hybrid_interval": ("channel", "hybrid_interval"),
+    "deep_width": ("channel", "deep_width"),
+    "deep_runtime": ("channel", "deep_runtime"),
     "model": ("fit", "model"),
     "estimator": ("fit", "estimator"),
     "threshold": ("fit", "threshold"),

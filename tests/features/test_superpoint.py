@@ -227,3 +227,37 @@ def test_shipped_weights_recover_shift():
     pytest.importorskip("torch")
     err = _shift_error(ChannelConfig(name="superpoint", nms="fixed"))
     assert err <= 0.2, f"shift error {err:.3f} px"
+
+
+def test_onnx_runtime_matches_torch():
+    """The ONNX export run by onnxruntime gives the PyTorch network's keypoints and descriptors."""
+    pytest.importorskip("torch")
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+    g = _photo(200, 152)
+    ta, tb = _random_channel(), _random_channel(deep_runtime="onnx")
+    assert tb._ort is not None and ta._ort is None
+    ha, da, *_ = ta._forward(g)
+    hb, db, *_ = tb._forward(g)
+    assert ha.shape == hb.shape == (152, 200)
+    np.testing.assert_allclose(ha, hb, atol=1e-5)
+    np.testing.assert_allclose(da.numpy(), db.numpy(), atol=1e-4)
+    # the random net's scores tie often: compare the keypoint sets, not their order
+    a, b = ta.detect(g), tb.detect(g)
+    pa, pb = {tuple(np.round(p, 2)) for p in a.xy}, {tuple(np.round(p, 2)) for p in b.xy}
+    assert len(a) > 20 and len(pa & pb) >= 0.95 * len(pa)
+
+
+def test_onnx_runtime_missing_says_how_to_install():
+    code = ("import sys; sys.modules['onnxruntime'] = None\n"
+            "import torch\n"
+            "from steadyframe.features.superpoint import SuperPointChannel\n"
+            "from steadyframe.features.superpoint._net import SuperPointNet\n"
+            "from steadyframe.config import ChannelConfig\n"
+            "from steadyframe.types import OptionError\n"
+            "try:\n    SuperPointChannel(ChannelConfig(name='superpoint', deep_runtime='onnx'), net=SuperPointNet())\n"
+            "except OptionError as e:\n    print(e)\n")
+    pytest.importorskip("torch")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "deep_runtime='onnx' needs onnxruntime and onnx: pip install 'steadyframe[onnx]'"

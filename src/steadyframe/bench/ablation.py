@@ -14,7 +14,8 @@ nothing); ``+ Top-K`` keeps the K = 500 strongest (of up to 1000);
 ``+ adaptive NMS`` is :func:`steadyframe.keypoints.nms_adaptive` (base radius
 4 px, dynamic threshold 0.1 x median score).  Each row changes only these
 fields; every other setting is the engine default (similarity model, RANSAC,
-Gaussian smoothing radius 15, black border).
+Gaussian smoothing radius 15, black border).  SuperPoint's rows are the same
+with b = 8 px: the network, unlike ORB, detects up to the frame edge.
 
 Each clip of the synthetic suite (:mod:`steadyframe.bench.synth`, exact ground
 truth) is stabilized with :func:`steadyframe.api.stabilize` (lossless FFV1,
@@ -63,6 +64,16 @@ ABLATION_ROWS: dict[str, tuple[tuple[str, dict], ...]] = {
         ("+ Top-K", {**_ORB_BASE, **_TOPK}),
         ("+ adaptive NMS", {**_ORB_BASE, **_ANMS}),
         ("full", {**_ORB_BASE, **_BORDER, **_TOPK, **_ANMS}),
+    ),
+    # SuperPoint (seed 000's own channel): the baseline is the network's 3x3
+    # heatmap maxima ranked by score, no border removal, no Top-K, no NMS.
+    # The network's keypoints reach the frame edge, so b = 8 px (one cell).
+    "superpoint": (
+        ("baseline", dict(_ORB_BASE)),
+        ("+ border removal", {**_ORB_BASE, "border": 8}),
+        ("+ Top-K", {**_ORB_BASE, **_TOPK}),
+        ("+ adaptive NMS", {**_ORB_BASE, **_ANMS}),
+        ("full", {**_ORB_BASE, "border": 8, **_TOPK, **_ANMS}),
     ),
 }
 

@@ -18,6 +18,8 @@
   (:func:`steadyframe.matching.match`, always ``mutual``).  For unit vectors
   ``|a - b|^2 = 2 - 2 cos(a, b)``, so nearest by L2 is nearest by cosine
   similarity.
+* Runtime (``cfg.deep_runtime``): PyTorch under ``inference_mode``, or the
+  same network exported once to ONNX (in memory) and run by onnxruntime.
 * Hybrid mode (``cfg.hybrid_interval = N > 0``): the network runs on a
   keyframe every N frames; in between, the keyframe's keypoints are tracked
   frame to frame by the ``klt`` channel (pyramidal LK + forward-backward
@@ -40,13 +42,44 @@ from ...config import ChannelConfig
 from ...types import Correspondences, Features, OptionError
 from .._base import CHANNELS, MIN_SIDE, FeatureChannel, as_gray, select_keypoints
 
-__all__ = ["SuperPointChannel", "require_torch", "DEFAULT_WEIGHTS", "INSTALL_HINT"]
+__all__ = ["SuperPointChannel", "require_torch", "onnx_session", "DEFAULT_WEIGHTS", "INSTALL_HINT", "ONNX_HINT"]
 
 #: Where weights shipped with steadyframe live (trained by ``train.py``).  None ship
 #: yet: the first short CPU run's descriptors collapsed (docs/superpoint.md).
 DEFAULT_WEIGHTS = Path(__file__).with_name("steadyframe_superpoint_cpu.pt")
 
 INSTALL_HINT = "the superpoint channel needs PyTorch: pip install 'steadyframe[deep]'"
+ONNX_HINT = "deep_runtime='onnx' needs onnxruntime and onnx: pip install 'steadyframe[onnx]'"
+
+
+def onnx_session(torch, net, threads: int | None = None):
+    """``net`` exported to ONNX (in memory, any input size) and opened in onnxruntime (CPU).
+
+    Raises OptionError with :data:`ONNX_HINT` when onnxruntime or onnx is missing.
+    """
+    try:
+        import onnx  # noqa: F401  (the exporter writes through it)
+        import onnxruntime as ort
+    except ImportError:
+        raise OptionError(ONNX_HINT) from None
+    import io
+    import warnings
+
+    buf = io.BytesIO()
+    x = torch.zeros(1, 1, 64, 64)
+    kw = dict(input_names=["image"], output_names=["semi", "desc"],
+              dynamic_axes={"image": {2: "h", 3: "w"}}, opset_version=17)
+    net = net.float().cpu().eval()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            torch.onnx.export(net, (x,), buf, dynamo=False, **kw)
+        except TypeError:  # torch < 2.5 has no ``dynamo`` switch
+            torch.onnx.export(net, (x,), buf, **kw)
+    so = ort.SessionOptions()
+    if threads:
+        so.intra_op_num_threads = int(threads)
+    return ort.InferenceSession(buf.getvalue(), so, providers=["CPUExecutionProvider"])
 
 
 def require_torch():
@@ -104,6 +137,10 @@ class SuperPointChannel(FeatureChannel):
                 net = load_weights(SuperPointNet(), path)
             except (ValueError, RuntimeError, OSError) as exc:
                 raise OptionError(f"cannot load superpoint weights {path}: {exc}") from None
+        self._ort = None
+        if self.cfg.deep_runtime == "onnx":
+            self.device = "cpu"
+            self._ort = onnx_session(torch, net, threads)
         self.net = net.to(self.device).eval()
         self._klt = None
         if self.cfg.hybrid_interval > 0:
@@ -116,7 +153,8 @@ class SuperPointChannel(FeatureChannel):
     def __repr__(self) -> str:
         c = self.cfg
         return (f"SuperPointChannel(max_keypoints={c.max_keypoints}, nms={c.nms!r}, border={c.border}, "
-                f"top_k={c.top_k}, hybrid_interval={c.hybrid_interval}, device={self.device!r})")
+                f"top_k={c.top_k}, hybrid_interval={c.hybrid_interval}, device={self.device!r}, "
+                f"runtime={c.deep_runtime!r})")
 
     def reset(self) -> None:
         super().reset()
@@ -144,7 +182,10 @@ class SuperPointChannel(FeatureChannel):
 
         x = torch.from_numpy(g).to(self.device).float().div_(255.0)[None, None]
         with torch.inference_mode():
-            semi, desc = self.net(x)
+            if self._ort is not None:
+                semi, desc = (torch.from_numpy(a) for a in self._ort.run(None, {"image": x.numpy()}))
+            else:
+                semi, desc = self.net(x)
             heat = heatmap_from_logits(semi)[0, :h, :w]
         return heat.float().cpu().numpy(), desc, scale, (g.shape[1], g.shape[0])
 
