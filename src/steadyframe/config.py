@@ -113,7 +113,9 @@ class ChannelConfig:
         frames and track its keypoints with KLT in between, re-anchoring early
         when tracking degrades (0 runs the network on every frame).
     deep_threshold : float
-        ``superpoint`` only: heatmap probability a candidate keypoint must reach.
+        ``superpoint`` only: heatmap probability a candidate keypoint must
+        reach; 0 (the default) takes the threshold stored with the weights
+        (calibrated by ``train.py``), else SuperPoint's 0.015.
     deep_width : int
         ``superpoint`` / ``aliked``: when > 0, the network sees the analysis
         frame downscaled to at most this width (keypoints are mapped back).
@@ -143,7 +145,7 @@ class ChannelConfig:
     nms_threshold: float = 0.1
     weights: str = ""
     hybrid_interval: int = 0
-    deep_threshold: float = 0.015
+    deep_threshold: float = 0.0
     deep_width: int = 0
     deep_runtime: str = "torch"
 
@@ -172,8 +174,8 @@ class ChannelConfig:
         _check(not isinstance(self.hybrid_interval, bool) and isinstance(self.hybrid_interval, int)
                and 0 <= self.hybrid_interval <= 10_000,
                f"hybrid interval must be an integer 0..10000 frames (0 = off), got {self.hybrid_interval!r}")
-        _check(isinstance(self.deep_threshold, (int, float)) and 0 < self.deep_threshold < 1,
-               f"deep threshold must be in (0, 1), got {self.deep_threshold!r}")
+        _check(isinstance(self.deep_threshold, (int, float)) and 0 <= self.deep_threshold < 1,
+               f"deep threshold must be in [0, 1) (0: from the weights), got {self.deep_threshold!r}")
         _check(not isinstance(self.deep_width, bool) and isinstance(self.deep_width, int)
                and (self.deep_width == 0 or 32 <= self.deep_width <= 8192),
                f"deep width must be 0 (off) or 32..8192 px, got {self.deep_width!r}")

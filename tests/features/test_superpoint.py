@@ -194,7 +194,9 @@ def test_config_fields_validated():
     with pytest.raises(OptionError):
         ChannelConfig(name="superpoint", hybrid_interval=-1)
     with pytest.raises(OptionError):
-        ChannelConfig(name="superpoint", deep_threshold=0)
+        ChannelConfig(name="superpoint", deep_threshold=-0.1)
+    with pytest.raises(OptionError):
+        ChannelConfig(name="superpoint", deep_threshold=1.0)
     with pytest.raises(OptionError):
         ChannelConfig(name="superpoint", deep_width=5)
 
@@ -261,3 +263,37 @@ def test_onnx_runtime_missing_says_how_to_install():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "deep_runtime='onnx' needs onnxruntime and onnx: pip install 'steadyframe[onnx]'"
+
+
+def test_threshold_comes_from_config_then_weights_then_default(tmp_path):
+    torch = pytest.importorskip("torch")
+    from steadyframe.features.superpoint._net import META_KEY, SuperPointNet
+
+    state = SuperPointNet().state_dict()
+    plain, tagged = tmp_path / "plain.pt", tmp_path / "tagged.pt"
+    torch.save(state, plain)
+    torch.save({"state_dict": state, META_KEY: {"deep_threshold": 0.0042}}, tagged)
+    ch = lambda w, **kw: SuperPointChannel(ChannelConfig(name="superpoint", weights=str(w), **kw), device="cpu")  # noqa: E731
+    assert ch(plain).threshold == pytest.approx(0.015)
+    assert ch(tagged).threshold == pytest.approx(0.0042)
+    assert ch(tagged, deep_threshold=0.05).threshold == pytest.approx(0.05)
+
+
+def test_calibrated_threshold_fires_as_often_as_asked():
+    torch = pytest.importorskip("torch")
+    from steadyframe.features.superpoint._net import SuperPointNet, heatmap_from_logits
+    from steadyframe.features.superpoint.train import _tensor, calibrate_threshold
+
+    torch.manual_seed(1)
+    net = SuperPointNet().eval()
+    crops = [_photo(160, 120, n) for n in ("camera", "coins", "brick", "moon")]
+    t = calibrate_threshold(torch, net, crops, 40.0)
+    counts = []
+    with torch.inference_mode():
+        for c in crops:
+            heat = heatmap_from_logits(net(_tensor(torch, [c]))[0])[0].numpy()
+            peak = (heat >= cv2.dilate(heat, np.ones((3, 3), np.uint8))) & (heat >= t)
+            peak[:4] = peak[-4:] = False
+            peak[:, :4] = peak[:, -4:] = False
+            counts.append(int(peak.sum()))
+    assert abs(np.mean(counts) - 40.0) <= 1.0, counts

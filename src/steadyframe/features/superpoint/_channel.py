@@ -5,7 +5,8 @@
   multiple of 8, run through :class:`~._net.SuperPointNet` under
   ``torch.inference_mode``.
 * Candidates: 3x3 local maxima of the full-resolution heatmap above
-  ``cfg.deep_threshold``, refined to sub-pixel by a parabola through each peak
+  ``cfg.deep_threshold`` (0: the threshold stored with the weights, else
+  0.015), refined to sub-pixel by a parabola through each peak
   and its neighbours.
 * Seed 000 §2.3, each switchable in :class:`~steadyframe.config.ChannelConfig`
   (shared with the other channels, :func:`~steadyframe.features._base.select_keypoints`):
@@ -32,6 +33,7 @@ Torch is imported when the channel is constructed, never at import time.
 from __future__ import annotations
 
 import os
+import pickle
 from dataclasses import replace
 from pathlib import Path
 
@@ -119,7 +121,7 @@ class SuperPointChannel(FeatureChannel):
         # Seed 000: mutual nearest neighbours (with the ratio test).
         super().__init__(replace(cfg, mutual=True))
         torch = require_torch()
-        from ._net import SuperPointNet, load_weights
+        from ._net import DEFAULT_THRESHOLD, SuperPointNet, load_weights, weights_meta
 
         self._torch = torch
         if threads:
@@ -134,9 +136,15 @@ class SuperPointChannel(FeatureChannel):
             if not Path(path).is_file():
                 raise OptionError(f"superpoint weights not found: {path}")
             try:
-                net = load_weights(SuperPointNet(), path)
-            except (ValueError, RuntimeError, OSError) as exc:
+                state = torch.load(os.fspath(path), map_location="cpu", weights_only=True)
+                net = load_weights(SuperPointNet(), state)
+            except (ValueError, RuntimeError, OSError, pickle.UnpicklingError) as exc:
                 raise OptionError(f"cannot load superpoint weights {path}: {exc}") from None
+            meta = weights_meta(state)
+        else:
+            meta = {}
+        #: Detection threshold in use: the config's, else the weights', else 0.015.
+        self.threshold = float(self.cfg.deep_threshold or meta.get("deep_threshold", DEFAULT_THRESHOLD))
         self._ort = None
         if self.cfg.deep_runtime == "onnx":
             self.device = "cpu"
@@ -197,7 +205,7 @@ class SuperPointChannel(FeatureChannel):
         torch = self._torch
         heat, desc, scale, (pw, ph) = self._forward(gray)
         c = self.cfg
-        peak = (heat >= np.float32(c.deep_threshold)) & (heat >= cv2.dilate(heat, np.ones((3, 3), np.uint8)))
+        peak = (heat >= np.float32(self.threshold)) & (heat >= cv2.dilate(heat, np.ones((3, 3), np.uint8)))
         iy, ix = np.nonzero(peak)
         if ix.size == 0:
             return self._empty_features()

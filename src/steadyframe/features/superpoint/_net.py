@@ -101,6 +101,21 @@ def _unwrap(state):
     return state
 
 
+#: Key of the settings that ``train.py`` stores beside the state dict.
+META_KEY = "steadyframe"
+
+#: SuperPoint's detection threshold, for weights that store none (MagicLeap's).
+DEFAULT_THRESHOLD = 0.015
+
+
+def weights_meta(weights) -> dict:
+    """Settings stored with a weights file by ``train.py`` (e.g. ``deep_threshold``); {} if none."""
+    if isinstance(weights, (str, os.PathLike)):
+        weights = torch.load(os.fspath(weights), map_location="cpu", weights_only=True)
+    meta = weights.get(META_KEY) if isinstance(weights, dict) else None
+    return dict(meta) if isinstance(meta, dict) else {}
+
+
 def load_weights(net: SuperPointNet, weights) -> SuperPointNet:
     """Load a state dict (a path or a mapping) into ``net`` and return it.
 

@@ -36,8 +36,10 @@ class TeacherLabels:
 
 
 def label_with_teacher(torch, teacher, img: np.ndarray, *, max_points: int = 150,
-                       border: int = 4) -> TeacherLabels:
-    """The teacher's ``max_points`` best keypoints of ``img`` (uint8 grey), away from the border."""
+                       min_score: float = 0.2, border: int = 4) -> TeacherLabels:
+    """The teacher's best keypoints of ``img`` (uint8 grey): at most ``max_points``,
+    each scoring at least ``min_score`` (ALIKED's own detection threshold; its
+    weaker maxima are noise on smooth regions), away from the border."""
     h, w = img.shape
     x = torch.from_numpy(img).float().div_(255.0)[None, None]
     with torch.inference_mode():
@@ -45,7 +47,7 @@ def label_with_teacher(torch, teacher, img: np.ndarray, *, max_points: int = 150
     xy = out["keypoints"][0].float().numpy()
     sc = out["keypoint_scores"][0].float().numpy()
     d = out["descriptors"][0].float().numpy()
-    ok = ((xy[:, 0] >= border) & (xy[:, 0] <= w - 1 - border)
+    ok = ((sc >= min_score) & (xy[:, 0] >= border) & (xy[:, 0] <= w - 1 - border)
           & (xy[:, 1] >= border) & (xy[:, 1] <= h - 1 - border))
     xy, sc, d = xy[ok], sc[ok], d[ok]
     order = np.argsort(-sc, kind="stable")[:max_points]

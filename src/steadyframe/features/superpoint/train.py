@@ -351,6 +351,26 @@ def _synthetic_sample(rng, h, w):
     return img, pts
 
 
+def calibrate_threshold(torch, net, crops, per_crop: float) -> float:
+    """Heatmap threshold at which the detector's 3x3 maxima (4 px from the border)
+    number ``per_crop`` per crop on average over ``crops``, in [1e-4, 0.5]."""
+    from ._net import heatmap_from_logits
+
+    vals = []
+    with torch.inference_mode():
+        for crop in crops:
+            heat = heatmap_from_logits(net(_tensor(torch, [crop]))[0])[0].numpy()
+            peak = heat >= cv2.dilate(heat, np.ones((3, 3), np.uint8))
+            peak[:4] = peak[-4:] = False
+            peak[:, :4] = peak[:, -4:] = False
+            vals.append(heat[peak])
+    v = np.sort(np.concatenate(vals))[::-1] if vals else np.zeros(0)
+    k = int(round(per_crop * len(crops)))
+    if v.size == 0 or k <= 0:
+        return 0.015
+    return float(np.clip(v[min(k, v.size) - 1], 1e-4, 0.5))
+
+
 def _pair(rng, img, pts, h, w, *, with_index=False):
     """The warped twin of ``img``: (image, its keypoints, H, valid mask[, kept indices of pts])."""
     H = random_homography(rng, h, w)
@@ -397,7 +417,7 @@ def main(argv=None) -> int:
 
     import torch
 
-    from ._net import SuperPointNet, load_weights
+    from ._net import META_KEY, SuperPointNet, load_weights
 
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -431,8 +451,16 @@ def main(argv=None) -> int:
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
 
+    calib = {"crops": [], "per_crop": 0.0}
+
     def save(path):
-        torch.save({k: v.detach().to(torch.float16).contiguous() for k, v in net.state_dict().items()}, path)
+        """fp16 state dict in MagicLeap's layout, with the calibrated detection threshold."""
+        state = {k: v.detach().to(torch.float16).contiguous() for k, v in net.state_dict().items()}
+        meta = {}
+        if calib["crops"]:
+            meta["deep_threshold"] = calibrate_threshold(torch, net, calib["crops"], calib["per_crop"])
+            log["deep_threshold"] = meta["deep_threshold"]
+        torch.save({"state_dict": state, META_KEY: meta} if meta else state, path)
 
     if a.magic_steps:
         save(out.with_suffix(".magicpoint.pt"))   # stage-1 checkpoint
@@ -469,6 +497,11 @@ def main(argv=None) -> int:
                         "mean_keypoints": float(np.mean([len(q[1]) for q in pseudo])) if pseudo else 0.0,
                         "t": round(time.perf_counter() - t0, 1)}
         print("adapt", json.dumps(log["adapt"]), flush=True)
+
+    # the detection threshold is calibrated on labelled crops: the detector
+    # should fire about as often as its labels do
+    calib["crops"] = [q[0] for q in pseudo[:64]]
+    calib["per_crop"] = float(np.mean([len(q[1]) for q in pseudo[:64]])) if pseudo else 0.0
 
     # 3. joint detector + descriptor training on warped pairs
     net.train()
