@@ -297,3 +297,17 @@ def test_calibrated_threshold_fires_as_often_as_asked():
             peak[:, :4] = peak[:, -4:] = False
             counts.append(int(peak.sum()))
     assert abs(np.mean(counts) - 40.0) <= 1.0, counts
+
+
+def test_soft_cell_targets_put_mass_where_the_teacher_scores():
+    from steadyframe.features.superpoint._teacher import soft_cell_targets
+
+    score = np.zeros((16, 24), np.float32)
+    score[3, 13] = 0.9          # cell (0, 1), pixel (3, 5) -> channel 3 * 8 + 5
+    score[10, 2] = 0.3          # cell (1, 0), pixel (2, 2) -> channel 18
+    t = soft_cell_targets(score)
+    assert t.shape == (65, 2, 3)
+    np.testing.assert_allclose(t.sum(0), 1.0, atol=1e-6)
+    assert t[29, 0, 1] == pytest.approx(0.9, abs=1e-3) and t[64, 0, 1] == pytest.approx(0.1, abs=1e-6)
+    assert t[18, 1, 0] == pytest.approx(0.3, abs=1e-3) and t[64, 1, 0] == pytest.approx(0.7, abs=1e-6)
+    assert t[64, 0, 0] == pytest.approx(1.0)    # an empty cell is all dustbin

@@ -215,6 +215,11 @@ def _labels(pts, h, w, rng):
     return lab
 
 
+def _one_hot(labels: np.ndarray) -> np.ndarray:
+    """(Hc, Wc) cell labels 0..64 -> (65, Hc, Wc) one-hot float32 targets."""
+    return np.eye(65, dtype=np.float32)[labels].transpose(2, 0, 1).copy()
+
+
 def _detector_loss(torch, semi, labels, valid=None):
     import torch.nn.functional as F
 
@@ -481,7 +486,7 @@ def main(argv=None) -> int:
         for i in range(a.pool):
             crop = _real_crop(rng, photos, h, w)
             lab = label_with_teacher(torch, teacher, crop)
-            pseudo.append((crop, lab.xy, lab.desc))
+            pseudo.append((crop, lab.xy, lab.desc, lab.score))
         del teacher
         head = torch.nn.Linear(256, pseudo[0][2].shape[1] if pseudo else 128)
         opt = torch.optim.Adam(list(net.parameters()) + list(head.parameters()), lr=a.lr)
@@ -492,7 +497,7 @@ def main(argv=None) -> int:
     else:
         for i in range(a.adapt_images):
             crop = _real_crop(rng, photos, h, w)
-            pseudo.append((crop, _adapt(torch, net, crop, rng, a.adapt_warps), None))
+            pseudo.append((crop, _adapt(torch, net, crop, rng, a.adapt_warps), None, None))
         log["adapt"] = {"images": len(pseudo), "warps": a.adapt_warps,
                         "mean_keypoints": float(np.mean([len(q[1]) for q in pseudo])) if pseudo else 0.0,
                         "t": round(time.perf_counter() - t0, 1)}
@@ -503,6 +508,8 @@ def main(argv=None) -> int:
     calib["crops"] = [q[0] for q in pseudo[:64]]
     calib["per_crop"] = float(np.mean([len(q[1]) for q in pseudo[:64]])) if pseudo else 0.0
 
+    from ._teacher import soft_cell_targets, soft_detector_loss
+
     # 3. joint detector + descriptor training on warped pairs
     net.train()
     t_joint = time.perf_counter()
@@ -511,22 +518,27 @@ def main(argv=None) -> int:
         ia, ib, la, lb, vb, vfull, Hs, targets = [], [], [], [], [], [], [], []
         for k in range(a.batch):
             target = None
+            score = None
             if k % synthetic_every == 0 or not pseudo:
                 img, pts = _synthetic_sample(rng, h, w)
             else:
-                img, pts, tdesc = pseudo[int(rng.integers(len(pseudo)))]
+                img, pts, tdesc, score = pseudo[int(rng.integers(len(pseudo)))]
             wi, wp, H, valid, kept = _pair(rng, img, pts, h, w, with_index=True)
             if head is not None and k % synthetic_every != 0 and pseudo:
                 target = (pts, tdesc, wp, tdesc[kept])
             ia.append(img); ib.append(wi)
-            la.append(_labels(pts, h, w, rng)); lb.append(_labels(wp, h, w, rng))
+            if score is not None:   # teacher's soft targets, and their warp
+                la.append(soft_cell_targets(score))
+                lb.append(soft_cell_targets(_warp(score, H, h, w)[0]))
+            else:
+                la.append(_one_hot(_labels(pts, h, w, rng))); lb.append(_one_hot(_labels(wp, h, w, rng)))
             vb.append(cv2.resize(valid, (w // 8, h // 8), interpolation=cv2.INTER_NEAREST)); Hs.append(H)
             vfull.append(valid); targets.append(target)
         semi, desc = net(_tensor(torch, ia + ib))
         n = len(ia)
         vcell = torch.from_numpy(np.stack(vb).astype(np.float32))
-        det = (_detector_loss(torch, semi[:n], torch.from_numpy(np.stack(la)))
-               + _detector_loss(torch, semi[n:], torch.from_numpy(np.stack(lb)), vcell))
+        det = (soft_detector_loss(torch, semi[:n], torch.from_numpy(np.stack(la)))
+               + soft_detector_loss(torch, semi[n:], torch.from_numpy(np.stack(lb)), vcell))
         if head is None:
             dl = sum(_descriptor_loss(torch, desc[k], desc[n + k], Hs[k], vb[k], h, w) for k in range(n)) / n
             dist = torch.zeros(())
