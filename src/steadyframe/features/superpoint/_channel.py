@@ -16,7 +16,9 @@
 * Descriptors: the coarse descriptor map sampled bilinearly at the keypoints,
   L2-normalised (256-D float32).
 * Matching: mutual nearest neighbours with Lowe's ratio test
-  (:func:`steadyframe.matching.match`, always ``mutual``).  For unit vectors
+  (:func:`steadyframe.matching.match`, always ``mutual``), each match's
+  position in the current frame then refined by a Lucas-Kanade step
+  (``refine_window`` 15 px, moves over ``refine_max_shift`` 6 px dropped).  For unit vectors
   ``|a - b|^2 = 2 - 2 cos(a, b)``, so nearest by L2 is nearest by cosine
   similarity.
 * Runtime (``cfg.deep_runtime``): PyTorch under ``inference_mode``, or the
@@ -114,6 +116,12 @@ class SuperPointChannel(FeatureChannel):
     descriptor_size = 256
     #: Sub-pixel refinement of heatmap peaks (parabola fit).
     subpixel = True
+    #: Matches are refined by one Lucas-Kanade step (as ORB's and AKAZE's): the
+    #: coarse (1/8-resolution) descriptors match the right place to within a
+    #: few pixels even where the two frames' keypoints are not the same pixel,
+    #: so the window is wider and the allowed move larger than theirs.
+    refine_window = 15
+    refine_max_shift = 6.0
 
     def __init__(self, cfg: ChannelConfig | None = None, *, device: str | None = None,
                  threads: int | None = None, net=None):
