@@ -503,10 +503,17 @@ def main(argv=None) -> int:
                         "t": round(time.perf_counter() - t0, 1)}
         print("adapt", json.dumps(log["adapt"]), flush=True)
 
-    # the detection threshold is calibrated on labelled crops: the detector
-    # should fire about as often as its labels do
+    # The detection threshold is calibrated on labelled crops: the detector
+    # should give as many candidates as the channel keeps by default
+    # (max_keypoints on a default-size 4:3 analysis frame), and at least as
+    # many as its labels.
+    from ...config import AnalysisConfig, ChannelConfig
+
+    tw = AnalysisConfig().target_width
+    budget = ChannelConfig().max_keypoints * h * w / (tw * tw * 0.75)
     calib["crops"] = [q[0] for q in pseudo[:64]]
-    calib["per_crop"] = float(np.mean([len(q[1]) for q in pseudo[:64]])) if pseudo else 0.0
+    labelled = float(np.mean([len(q[1]) for q in pseudo[:64]])) if pseudo else 0.0
+    calib["per_crop"] = max(budget, labelled)
 
     from ._teacher import soft_cell_targets, soft_detector_loss
 
