@@ -221,10 +221,6 @@ def _shift_error(cfg):
 
 
 @pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights missing")
-@pytest.mark.xfail(strict=False, reason=(
-    "shipped weights are a 17-minute single-thread CPU run whose descriptors collapsed: "
-    "default config gives 70 keypoints and < 20 matches on this photo; with deep_threshold=0.001 "
-    "the recovered shift is off by 4.34 px (motion ~0 found), measured 2026-12-12; see docs/superpoint.md"))
 def test_shipped_weights_recover_shift():
     pytest.importorskip("torch")
     err = _shift_error(ChannelConfig(name="superpoint", nms="fixed"))

@@ -504,13 +504,13 @@ def main(argv=None) -> int:
         print("adapt", json.dumps(log["adapt"]), flush=True)
 
     # The detection threshold is calibrated on labelled crops: the detector
-    # should give as many candidates as the channel keeps by default
-    # (max_keypoints on a default-size 4:3 analysis frame), and at least as
-    # many as its labels.
+    # should give twice as many candidates as the channel keeps by default
+    # (max_keypoints on a default-size 4:3 analysis frame; NMS and the grid
+    # spread thin them), and at least as many as its labels.
     from ...config import AnalysisConfig, ChannelConfig
 
     tw = AnalysisConfig().target_width
-    budget = ChannelConfig().max_keypoints * h * w / (tw * tw * 0.75)
+    budget = 2.0 * ChannelConfig().max_keypoints * h * w / (tw * tw * 0.75)
     calib["crops"] = [q[0] for q in pseudo[:64]]
     labelled = float(np.mean([len(q[1]) for q in pseudo[:64]])) if pseudo else 0.0
     calib["per_crop"] = max(budget, labelled)
