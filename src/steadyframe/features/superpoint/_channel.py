@@ -48,8 +48,8 @@ from .._base import CHANNELS, MIN_SIDE, FeatureChannel, as_gray, select_keypoint
 
 __all__ = ["SuperPointChannel", "require_torch", "onnx_session", "DEFAULT_WEIGHTS", "INSTALL_HINT", "ONNX_HINT"]
 
-#: Where weights shipped with steadyframe live (trained by ``train.py``).  None ship
-#: yet: the first short CPU run's descriptors collapsed (docs/superpoint.md).
+#: The weights shipped with steadyframe: trained by ``train.py`` on this project's
+#: 2-core CPU with ALIKED as the teacher (docs/superpoint.md says how and what they reach).
 DEFAULT_WEIGHTS = Path(__file__).with_name("steadyframe_superpoint_cpu.pt")
 
 INSTALL_HINT = "the superpoint channel needs PyTorch: pip install 'steadyframe[deep]'"
@@ -138,9 +138,8 @@ class SuperPointChannel(FeatureChannel):
         if net is None:
             path = self.cfg.weights or os.fspath(DEFAULT_WEIGHTS)
             if not self.cfg.weights and not Path(path).is_file():
-                raise OptionError("no superpoint weights ship with this steadyframe yet (see docs/superpoint.md); "
-                                  "pass weights=PATH: MagicLeap's superpoint_v1.pth or your own from "
-                                  "python -m steadyframe.features.superpoint.train")
+                raise OptionError(f"the shipped superpoint weights are missing ({path}): reinstall steadyframe, "
+                                  "or pass weights=PATH (MagicLeap's superpoint_v1.pth or your own)")
             if not Path(path).is_file():
                 raise OptionError(f"superpoint weights not found: {path}")
             try:
