@@ -293,6 +293,7 @@ def main(argv=None):
         if have_onnx:
             modes += [("superpoint onnx", "superpoint", {"deep_runtime": "onnx"}),
                       ("superpoint onnx deep_width=320", "superpoint", {"deep_runtime": "onnx", "deep_width": 320}),
+                      ("superpoint onnx deep_width=256", "superpoint", {"deep_runtime": "onnx", "deep_width": 256}),
                       (f"superpoint onnx hybrid N={args.interval}", "superpoint",
                        {"deep_runtime": "onnx", "hybrid_interval": args.interval})]
         if have_aliked:
