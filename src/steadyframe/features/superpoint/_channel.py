@@ -83,6 +83,9 @@ def onnx_session(torch, net, threads: int | None = None):
     so = ort.SessionOptions()
     if threads:
         so.intra_op_num_threads = int(threads)
+    # idle worker threads sleep instead of spinning: the pipeline's decode and
+    # encode threads need the cores between network runs
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return ort.InferenceSession(buf.getvalue(), so, providers=["CPUExecutionProvider"])
 
 
