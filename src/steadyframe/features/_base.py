@@ -13,7 +13,8 @@ from ..keypoints import anms, nms_adaptive, nms_fixed, remove_border, spread_gri
 from ..matching import match
 from ..types import Correspondences, Features
 
-__all__ = ["CHANNELS", "Channel", "FeatureChannel", "as_gray", "select_keypoints", "keypoints_to_arrays", "BORDER"]
+__all__ = ["CHANNELS", "Channel", "FeatureChannel", "as_gray", "select_keypoints", "keypoints_to_arrays", "BORDER",
+           "network_input"]
 
 CHANNELS: Registry = Registry("channel")
 
@@ -51,6 +52,15 @@ def as_gray(gray) -> np.ndarray:
     if g.ndim != 2 or g.dtype != np.uint8:
         raise ValueError(f"analysis frame must be a 2-D uint8 array, got {g.dtype} {g.shape}")
     return np.ascontiguousarray(g)
+
+
+def network_input(gray: np.ndarray, width: int) -> tuple[np.ndarray, float]:
+    """A learned channel's input: ``gray`` reduced to at most ``width`` px wide
+    (0 keeps it), and the scale applied (keypoints map back by ``(p + 0.5) / s - 0.5``)."""
+    if not width or gray.shape[1] <= width:
+        return gray, 1.0
+    s = width / gray.shape[1]
+    return cv2.resize(gray, (int(width), max(int(round(gray.shape[0] * s)), 8)), interpolation=cv2.INTER_AREA), s
 
 
 def select_keypoints(xy: np.ndarray, scores: np.ndarray, image_size, cfg: ChannelConfig,

@@ -25,12 +25,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import cv2
 import numpy as np
 
 from ..config import ChannelConfig
 from ..types import Features, OptionError
-from ._base import CHANNELS, FeatureChannel, as_gray, select_keypoints
+from ._base import CHANNELS, FeatureChannel, as_gray, network_input, select_keypoints
 
 __all__ = ["AlikedChannel", "MODELS", "INSTALL_HINT", "load_aliked"]
 
@@ -94,12 +93,7 @@ class AlikedChannel(FeatureChannel):
 
     def _detect(self, gray: np.ndarray) -> Features:
         torch = self._torch
-        g = as_gray(gray)
-        scale = 1.0
-        dw = int(self.cfg.deep_width)
-        if dw and g.shape[1] > dw:
-            scale = dw / g.shape[1]
-            g = cv2.resize(g, (dw, max(int(round(g.shape[0] * scale)), 8)), interpolation=cv2.INTER_AREA)
+        g, scale = network_input(as_gray(gray), int(self.cfg.deep_width))
         x = torch.from_numpy(np.ascontiguousarray(g)).to(self.device).float().div_(255.0)[None, None]
         with torch.inference_mode():
             out = self.net({"image": x})

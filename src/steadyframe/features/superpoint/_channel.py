@@ -44,7 +44,7 @@ import numpy as np
 
 from ...config import ChannelConfig
 from ...types import Correspondences, Features, OptionError
-from .._base import CHANNELS, MIN_SIDE, FeatureChannel, as_gray, select_keypoints
+from .._base import CHANNELS, MIN_SIDE, FeatureChannel, as_gray, network_input, select_keypoints
 
 __all__ = ["SuperPointChannel", "require_torch", "onnx_session", "DEFAULT_WEIGHTS", "INSTALL_HINT", "ONNX_HINT"]
 
@@ -186,12 +186,7 @@ class SuperPointChannel(FeatureChannel):
     def _forward(self, gray: np.ndarray):
         """(heatmap (h, w) float32 numpy, coarse descriptor map tensor, scale) of a frame."""
         torch = self._torch
-        g = gray
-        scale = 1.0
-        dw = int(self.cfg.deep_width)
-        if dw and g.shape[1] > dw:
-            scale = dw / g.shape[1]
-            g = cv2.resize(g, (dw, max(int(round(g.shape[0] * scale)), 8)), interpolation=cv2.INTER_AREA)
+        g, scale = network_input(gray, int(self.cfg.deep_width))
         h, w = g.shape
         ph, pw = (-h) % 8, (-w) % 8
         if ph or pw:
