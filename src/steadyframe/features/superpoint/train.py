@@ -220,15 +220,6 @@ def _one_hot(labels: np.ndarray) -> np.ndarray:
     return np.eye(65, dtype=np.float32)[labels].transpose(2, 0, 1).copy()
 
 
-def _detector_loss(torch, semi, labels, valid=None):
-    import torch.nn.functional as F
-
-    ce = F.cross_entropy(semi, labels, reduction="none")
-    if valid is None:
-        return ce.mean()
-    return (ce * valid).sum() / valid.sum().clamp(min=1)
-
-
 def _descriptor_loss(torch, da, db, H, valid_b, h, w, pos_margin=1.0, neg_margin=0.2, lambda_d=250.0):
     """Dense hinge loss over all cell pairs of one pair (DeTone et al. eq. 5)."""
     import torch.nn.functional as F
@@ -376,8 +367,8 @@ def calibrate_threshold(torch, net, crops, per_crop: float) -> float:
     return float(np.clip(v[min(k, v.size) - 1], 1e-4, 0.5))
 
 
-def _pair(rng, img, pts, h, w, *, with_index=False):
-    """The warped twin of ``img``: (image, its keypoints, H, valid mask[, kept indices of pts])."""
+def _pair(rng, img, pts, h, w):
+    """The warped twin of ``img``: (image, its keypoints, H, valid mask, indices of the kept ``pts``)."""
     H = random_homography(rng, h, w)
     wi, valid = _warp(img, H, h, w)
     wp = _warp_points(H, np.asarray(pts, np.float64).reshape(-1, 2))
@@ -389,9 +380,7 @@ def _pair(rng, img, pts, h, w, *, with_index=False):
     # photometric change between the two views
     wi = np.clip(wi.astype(np.float32) * rng.uniform(0.7, 1.3) + rng.uniform(-20, 20)
                  + rng.normal(0, 3, wi.shape), 0, 255).astype(np.uint8)
-    if with_index:
-        return wi, wp[keep], H, valid, np.nonzero(keep)[0]
-    return wi, wp[keep], H, valid
+    return wi, wp[keep], H, valid, np.nonzero(keep)[0]
 
 
 def main(argv=None) -> int:
@@ -423,6 +412,7 @@ def main(argv=None) -> int:
     import torch
 
     from ._net import META_KEY, SuperPointNet, load_weights
+    from ._teacher import cell_infonce, distill_loss, soft_cell_targets, soft_detector_loss
 
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -448,7 +438,7 @@ def main(argv=None) -> int:
             img, pts = _synthetic_sample(rng, h, w)
             imgs.append(img); labs.append(_labels(pts, h, w, rng))
         semi, _ = net(_tensor(torch, imgs))
-        loss = _detector_loss(torch, semi, torch.from_numpy(np.stack(labs)))
+        loss = soft_detector_loss(torch, semi, torch.from_numpy(np.stack([_one_hot(lab) for lab in labs])))
         opt.zero_grad(); loss.backward(); opt.step()
         if step % 10 == 0 or step == a.magic_steps - 1:
             report("magic", step, loss=loss.item())
@@ -515,8 +505,6 @@ def main(argv=None) -> int:
     labelled = float(np.mean([len(q[1]) for q in pseudo[:64]])) if pseudo else 0.0
     calib["per_crop"] = max(budget, labelled)
 
-    from ._teacher import soft_cell_targets, soft_detector_loss
-
     # 3. joint detector + descriptor training on warped pairs
     net.train()
     t_joint = time.perf_counter()
@@ -524,14 +512,14 @@ def main(argv=None) -> int:
     for step in range(a.joint_steps):
         ia, ib, la, lb, vb, vfull, Hs, targets = [], [], [], [], [], [], [], []
         for k in range(a.batch):
-            target = None
-            score = None
+            target = score = None
             if k % synthetic_every == 0 or not pseudo:
                 img, pts = _synthetic_sample(rng, h, w)
+                tdesc = None
             else:
                 img, pts, tdesc, score = pseudo[int(rng.integers(len(pseudo)))]
-            wi, wp, H, valid, kept = _pair(rng, img, pts, h, w, with_index=True)
-            if head is not None and k % synthetic_every != 0 and pseudo:
+            wi, wp, H, valid, kept = _pair(rng, img, pts, h, w)
+            if tdesc is not None:   # teacher-labelled: distillation targets in both views
                 target = (pts, tdesc, wp, tdesc[kept])
             ia.append(img); ib.append(wi)
             if score is not None:   # teacher's soft targets, and their warp
@@ -550,8 +538,6 @@ def main(argv=None) -> int:
             dl = sum(_descriptor_loss(torch, desc[k], desc[n + k], Hs[k], vb[k], h, w) for k in range(n)) / n
             dist = torch.zeros(())
         else:
-            from ._teacher import cell_infonce, distill_loss
-
             dl = sum(cell_infonce(torch, desc[k], desc[n + k], Hs[k], vfull[k], h, w) for k in range(n)) / n
             tk = [k for k in range(n) if targets[k] is not None]
             dist = sum(distill_loss(torch, head, desc[k], targets[k][0], targets[k][1], h, w)
