@@ -16,6 +16,12 @@
   ``cfg.min_distance``), up to ``cfg.max_keypoints`` in all.
 
 ``distance`` of the correspondences is the forward-backward error.
+
+The tracker underneath is public, for callers that bring their own points
+(the ``superpoint`` channel's hybrid mode tracks its keyframe's keypoints):
+:meth:`KltChannel.seed` starts from a frame and points, :meth:`KltChannel.track`
+follows them into the next frame (no re-detection), :meth:`KltChannel.ready`
+says whether it can, and :attr:`KltChannel.points` holds the survivors.
 """
 
 from __future__ import annotations
@@ -93,16 +99,38 @@ class KltChannel:
         idx = select_keypoints(xy, scores, (w, h), c, k=want, border=0)
         return xy[idx]
 
-    # -- stream --------------------------------------------------------------
-    def step(self, gray: np.ndarray) -> Correspondences:
+    # -- tracker -------------------------------------------------------------
+    @property
+    def points(self) -> np.ndarray:
+        """The points being tracked, (N, 2) float32 in the last frame seen (a copy)."""
+        return self._pts.copy()
+
+    def ready(self, gray: np.ndarray) -> bool:
+        """Whether :meth:`track` can run on ``gray``: the tracker holds a previous
+        frame of the same size, and the frame is not too small to track in."""
         g = as_gray(gray)
+        return self._prev is not None and self._prev.shape == g.shape and min(g.shape) >= MIN_SIDE
+
+    def seed(self, gray: np.ndarray, points: np.ndarray) -> None:
+        """Start tracking ``points`` ((N, 2) pixel positions in ``gray``) from
+        ``gray``; the earlier frame and tracks are forgotten."""
+        self._prev = as_gray(gray).copy()
+        self._pts = np.ascontiguousarray(np.asarray(points, np.float32).reshape(-1, 2))
+
+    def track(self, gray: np.ndarray) -> Correspondences:
+        """Track the current points from the previous frame into ``gray``, with
+        the forward-backward check, and never add new corners.
+
+        The survivors become the current points and ``gray`` the previous frame.
+        Returns their correspondences (previous -> ``gray``; ``distance`` the
+        forward-backward error, ``n_keypoints`` the survivors).  Needs
+        :meth:`ready`; otherwise raises ``ValueError``.
+        """
+        g = as_gray(gray)
+        if not self.ready(g):
+            raise ValueError("KLT tracker has no previous frame of this size: seed() it first")
         c = self.cfg
         prev, pts = self._prev, self._pts
-        if prev is None or prev.shape != g.shape or min(g.shape) < MIN_SIDE:
-            self._prev = g.copy()
-            self._pts = self._detect(g, _NO_POINTS, c.max_keypoints)
-            return Correspondences.empty(len(self._pts))
-
         src = dst = _NO_POINTS
         fb = np.zeros(0, np.float32)
         if len(pts):
@@ -120,17 +148,27 @@ class KltChannel:
                         & np.isfinite(err) & (err <= c.klt_fb_threshold)
                         & remove_border(p1, (w, h), 0))
                 src, dst, fb = pts[good], p1[good], err[good].astype(np.float32)
-
-        cur = dst
-        if len(cur) < c.klt_min_tracks:
-            new = self._detect(g, cur, c.max_keypoints - len(cur))
-            if len(new):
-                cur = np.concatenate([cur, new]).astype(np.float32)
         self._prev = g.copy()
-        self._pts = np.ascontiguousarray(cur, np.float32)
+        self._pts = np.ascontiguousarray(dst, np.float32)
         if len(src) == 0:
-            return Correspondences.empty(len(cur))
-        return Correspondences(src, dst, len(cur), fb)
+            return Correspondences.empty(0)
+        return Correspondences(src, dst, len(dst), fb)
+
+    # -- stream --------------------------------------------------------------
+    def step(self, gray: np.ndarray) -> Correspondences:
+        g = as_gray(gray)
+        c = self.cfg
+        if not self.ready(g):
+            self.seed(g, self._detect(g, _NO_POINTS, c.max_keypoints))
+            return Correspondences.empty(len(self._pts))
+        corr = self.track(g)
+        if len(self._pts) < c.klt_min_tracks:
+            new = self._detect(g, self._pts, c.max_keypoints - len(self._pts))
+            if len(new):
+                self._pts = np.ascontiguousarray(np.concatenate([self._pts, new]), np.float32)
+        if len(corr) == 0:
+            return Correspondences.empty(len(self._pts))
+        return Correspondences(corr.src, corr.dst, len(self._pts), corr.distance)
 
     def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences:
         self.reset()
