@@ -1,17 +1,24 @@
-"""Shared helpers for the benchmark scripts (speed.py, peers.py, memory.py).
+"""Options and helpers every benchmark shares.
 
-Run the scripts with the project's interpreter (``.venv/bin/python``); they
-import steadyframe.  Synthetic clips are cached under ``benchmarks/_work/synth``
-(keyed by their spec), so a second run does not synthesize them again.
+Benchmarks run from the repository root with the project's interpreter,
+``.venv/bin/python -m benchmarks NAME [options]``.  This module gives them one
+way to build their command line (:func:`parser`, :func:`add_output_args`), to
+quote the command that produced a report (:func:`command`), to find the real
+clips (:func:`real_data_dir`), to synthesize and cache clips
+(:func:`synth_clip`; cached under ``benchmarks/_work/synth``, keyed by their
+spec, so a second run does not synthesize them again) and to print Markdown
+tables.  It imports only the standard library at import time.
 """
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import math
 import os
 import platform
+import shlex
 import shutil
 import statistics
 import sys
@@ -22,8 +29,44 @@ from typing import Iterable, Sequence
 BENCH_DIR = Path(__file__).resolve().parent
 REPO = BENCH_DIR.parent
 WORK_DIR = BENCH_DIR / "_work"
-if str(BENCH_DIR) not in sys.path:
-    sys.path.insert(0, str(BENCH_DIR))
+
+
+# ------------------------------------------------------------------ command line
+def short_name(module: str) -> str:
+    """``"benchmarks.peers"`` -> ``"peers"`` (the name ``python -m benchmarks`` takes);
+    ``"__main__"`` (run as ``python -m benchmarks.peers``) -> the module's real name."""
+    if module == "__main__":
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        module = spec.name if spec is not None else module
+    return module.rsplit(".", 1)[-1]
+
+
+def parser(module: str, doc: str | None) -> argparse.ArgumentParser:
+    """The argument parser of benchmark ``module`` (pass ``__name__``, ``__doc__``).
+
+    Its program name is ``python -m benchmarks NAME``, its description the
+    first paragraph of ``doc`` and its epilog the rest, shown as written.
+    """
+    text = (doc or "").strip()
+    first, _, rest = text.partition("\n\n")
+    return argparse.ArgumentParser(prog=f"python -m benchmarks {short_name(module)}",
+                                   description=" ".join(first.split()), epilog=rest or None,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def command(module: str, argv: Sequence[str] | None) -> str:
+    """The command line that reproduces this run, for the report's ``Command:`` line."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    return " ".join([".venv/bin/python -m benchmarks", short_name(module), *map(shlex.quote, args)])
+
+
+def real_data_dir() -> Path:
+    """The folder of real clips: ``shared/data/real`` in or beside the repository
+    (the first that exists; the one beside it when neither does)."""
+    for p in (REPO / "shared" / "data" / "real", REPO.parent / "shared" / "data" / "real"):
+        if p.is_dir():
+            return p
+    return REPO.parent / "shared" / "data" / "real"
 
 
 # ------------------------------------------------------------------ clips
@@ -138,7 +181,7 @@ def environment() -> str:
 
 
 def add_output_args(ap, *, jitter: bool = True) -> None:
-    """The options every benchmark shares: --no-jitter/--jobs (when it measures jitter), --out, --quiet."""
+    """The output options of the long benchmarks: --no-jitter/--jobs (when it measures jitter), --out, --quiet."""
     if jitter:
         ap.add_argument("--no-jitter", action="store_true", help="skip the residual-jitter measurements")
         ap.add_argument("--jobs", type=int, default=2, help="processes for the jitter measurements (default 2)")

@@ -1,8 +1,9 @@
 """Run the peer stabilizers as subprocesses, for the peer-comparison benchmarks.
 
-Stdlib only, and no steadyframe import: benchmark scripts import this module
-(``sys.path`` must contain ``benchmarks/``, or ``from benchmarks import _peers``
-from the repository root) and compare against what these functions write.
+Stdlib only, and no steadyframe import: the benchmarks import it
+(``from . import _peers``) and compare against what these functions write.
+``python -m benchmarks._peers [SRC]`` says which peers are installed and, given
+a clip, runs each once.
 
 Peers (install with ``bash benchmarks/setup_peers.sh``):
 
@@ -274,7 +275,7 @@ def peers_available() -> dict[str, bool | str]:
     return res
 
 
-if __name__ == "__main__":  # quick self-report: python benchmarks/_peers.py [SRC]
+if __name__ == "__main__":  # quick self-report: python -m benchmarks._peers [SRC]
     print(json.dumps(peers_available(), indent=2))
     if len(sys.argv) > 1:
         s = sys.argv[1]

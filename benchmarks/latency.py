@@ -6,28 +6,29 @@ one frame; the table gives the processing per frame (median and p95, the
 target is under 20 ms for klt and orb) and the end-to-end added latency
 measured while a simulated 30 fps camera is played in real time.
 
-    .venv/bin/python benchmarks/latency.py [--frames 90] [--latency-frames 3] [--channels klt,orb,sift,akaze]
+    .venv/bin/python -m benchmarks latency [--frames 90] [--latency-frames 3] [--channels klt,orb,sift,akaze]
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
+
+from . import _common as C
 
 from steadyframe.bench.synth import SynthSpec, synthesize
 from steadyframe.live import LiveSession, LiveStabilizer, SimulatedCamera
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=90)
-    ap.add_argument("--latency-frames", type=int, default=3)
-    ap.add_argument("--fps", type=float, default=30.0)
-    ap.add_argument("--channels", default="klt,orb,sift,akaze")
-    ap.add_argument("--preset", default="realtime")
-    a = ap.parse_args()
+def main(argv=None) -> int:
+    ap = C.parser(__name__, __doc__)
+    ap.add_argument("--frames", type=int, default=90, help="frames of the simulated camera (default 90)")
+    ap.add_argument("--latency-frames", type=int, default=3, help="lookahead in frames (default 3)")
+    ap.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
+    ap.add_argument("--channels", default="klt,orb,sift,akaze", help="comma list (default klt,orb,sift,akaze)")
+    ap.add_argument("--preset", default="realtime", help="settings preset (default realtime)")
+    a = ap.parse_args(argv)
     clip = synthesize(SynthSpec(size=(640, 480), n_frames=a.frames, fps=a.fps, path="pan", jitter="vibration",
                                 intensity="high", seed=1))
     frames = list(clip.shaky_frames())
@@ -36,6 +37,7 @@ def main() -> None:
           f"({1000 * la / a.fps:.1f} ms at {a.fps:g} fps)")
     head = (f"{'channel':<8} {'process ms':>10} {'p95 ms':>8} {'target':>8} "
             f"{'added latency ms (real time)':>29} {'p95':>7} {'dropped':>8}")
+    print(f"Command: `{C.command(__name__, argv)}`")
     print(head)
     print("-" * len(head))
     for ch in a.channels.split(","):
@@ -54,7 +56,8 @@ def main() -> None:
         ok = "ok" if med < 20 else "over"
         print(f"{ch:<8} {med:>10.1f} {np.percentile(proc_ms, 95):>8.1f} {ok:>8} "
               f"{np.median(lat):>29.1f} {np.percentile(lat, 95):>7.1f} {s.stats()['dropped']:>8}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

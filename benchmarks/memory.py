@@ -1,8 +1,8 @@
 """Peak memory of an offline stabilization of a long clip (target: < 1 GB).
 
-    .venv/bin/python benchmarks/memory.py                  # 10-minute and 1-minute 640x480 clips
-    .venv/bin/python benchmarks/memory.py --minutes 3      # a shorter long clip
-    .venv/bin/python benchmarks/memory.py --quick          # 0.5 and 0.1 minutes (smoke run)
+    .venv/bin/python -m benchmarks memory                  # 10-minute and 1-minute 640x480 clips
+    .venv/bin/python -m benchmarks memory --minutes 3      # a shorter long clip
+    .venv/bin/python -m benchmarks memory --quick          # 0.5 and 0.1 minutes (smoke run)
 
 Synthesizes a 640x480, 30 fps, handheld-medium clip (``steadyframe.bench``,
 shaky frames only, h264 crf 18 preset veryfast; cached in
@@ -26,7 +26,6 @@ folder) in a child process, and reports:
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -36,8 +35,7 @@ import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from . import _common as C
 
 TARGET_BYTES = 1_000_000_000
 
@@ -132,8 +130,7 @@ def _deciles(samples, wall):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 2)[2],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = C.parser(__name__, __doc__)
     ap.add_argument("--quick", action="store_true", help="smoke run: 0.5-minute and 0.1-minute clips")
     ap.add_argument("--minutes", type=float, default=10.0, help="length of the long clip (default 10)")
     ap.add_argument("--compare-minutes", type=float, default=1.0, help="length of the short clip (default 1; 0: none)")
@@ -183,8 +180,7 @@ def main(argv=None) -> int:
     out = [f"## steadyframe memory: offline stabilization of long {w}x{h} clips ({a.jitter} {a.intensity}, "
            f"{a.fps:g} fps, h264 in / h264 out, default settings)\n", C.environment(),
            f"Load average at start of the runs: {load_start}; at end: {load_end}.\n"]
-    cmdline = " ".join(["benchmarks/memory.py"] + (argv if argv is not None else sys.argv[1:]))
-    out.append(f"Command: `.venv/bin/python {cmdline}`\n")
+    out.append(f"Command: `{C.command(__name__, argv)}`\n")
     out.append(C.table(["run", "frames out/in", "peak RSS MiB (wait4 ru_maxrss)", "peak RSS MiB (VmHWM polled)",
                         "wall s (child, incl. imports)", "fps", "fell back"], rows, digits=1))
     out.append("\n### RSS (MiB) over the run, at tenths of its wall time\n")

@@ -5,7 +5,7 @@ is on or off per frame in a pseudo-random pattern (a 1-bit marker per frame),
 shakes it with a sinusoidal crop, runs each peer, reads the marker bit back
 from every output frame and cross-correlates it with the input's bits.
 
-    python3 benchmarks/peer_alignment_check.py            # project or system python
+    python3 -m benchmarks peer_alignment_check            # project or system python
 
 Needs ffmpeg (PyAV/OpenCV are not used: frames are decoded by ffmpeg to raw
 RGB through a pipe), so stdlib only.  Prints, per peer, the best offset d
@@ -20,8 +20,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _peers  # noqa: E402
+from . import _common as C
+from . import _peers
 
 W, H = 640, 360
 BOX = 120
@@ -74,7 +74,8 @@ def align(inp: list[int], out: list[int], max_shift: int = 45) -> dict:
             "n_mismatched": len(mismatches)}
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    C.parser(__name__, __doc__).parse_args(argv)
     work = _peers.WORK_DIR / "alignment"
     avail = _peers.peers_available()
     print(json.dumps(avail))

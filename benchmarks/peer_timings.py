@@ -1,9 +1,11 @@
 """Time the peers (vid.stab via ffmpeg, python vidstab, plain transcode) on clips.
 
-    python3 benchmarks/peer_timings.py [CLIP ...] [--repeat 2] [--json out.json]
+    python3 -m benchmarks peer_timings [CLIP ...] [--repeat 2] [--json out.json]
 
-Default clips: the 480x360 plaza walk and the 640x360 clips from
-shared/data/real, plus a synthetic 640x360 shaken testsrc2 clip (made here).
+Default clips: the 480x360 plaza walk and two 640x360 clips from the real-clip
+folder (``shared/data/real`` beside the repository) when it is there, plus a
+synthetic 640x360 shaken testsrc2 clip (made here).  Standard library and
+ffmpeg only: any Python 3 runs it.
 Reports the best of --repeat runs per configuration, in frames per second
 (end to end: decode + stabilize + encode; for python vidstab, the
 VidStab.stabilize() call: OpenCV decode + MJPG .avi encode).
@@ -11,18 +13,14 @@ VidStab.stabilize() call: OpenCV decode + MJPG .avi encode).
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _peers  # noqa: E402
+from . import _common as C
+from . import _peers
 
-REPO = Path(__file__).resolve().parents[1]
-REAL = next((p for p in (REPO / "shared/data/real", REPO.parent / "shared/data/real")
-             if p.is_dir()), REPO / "shared/data/real")
 DEFAULT_REAL = ["handheld_walk_plaza_mild_480x360.mp4", "handheld_walk_forest_trail_640x360.mp4",
                 "vehicle_lowmount_racetrack_640x360.mp4"]
 
@@ -52,18 +50,19 @@ def configs():
     yield "vidstab_python[GFTT,sw30,MJPG.avi]", "avi", lambda s, d: _peers.run_vidstab_python(s, d)
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("clips", nargs="*")
-    ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--json", default=None)
-    ap.add_argument("--no-python", action="store_true")
-    a = ap.parse_args()
+def main(argv=None) -> int:
+    ap = C.parser(__name__, __doc__)
+    ap.add_argument("clips", nargs="*", help="clips to time (default: see above)")
+    ap.add_argument("--repeat", type=int, default=2, help="runs per configuration; the best is kept (default 2)")
+    ap.add_argument("--json", default=None, help="also write the rows here")
+    ap.add_argument("--no-python", action="store_true", help="skip python vidstab")
+    a = ap.parse_args(argv)
+    real = C.real_data_dir()
     avail = _peers.peers_available()
     print(json.dumps(avail))
     out_dir = _peers.WORK_DIR / "timings"
     clips = [Path(c) for c in a.clips] or (
-        [REAL / c for c in DEFAULT_REAL if (REAL / c).exists()]
+        [real / c for c in DEFAULT_REAL if (real / c).exists()]
         + [synthetic_clip(_peers.WORK_DIR / "clips" / "synth_testsrc2_shaky_640x360.mp4")])
     rows = []
     for clip in clips:

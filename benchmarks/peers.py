@@ -1,8 +1,10 @@
 """steadyframe side by side with python vidstab and FFmpeg's vid.stab on synthetic clips.
 
-    .venv/bin/python benchmarks/peers.py                 # 6 clips x 300 frames, 2 repeats
-    .venv/bin/python benchmarks/peers.py --quick         # 2 clips x 60 frames, 1 repeat
-    .venv/bin/python benchmarks/peers.py --variant orb=channel=orb --variant crop=border=crop
+    .venv/bin/python -m benchmarks peers                 # 6 clips x 300 frames, 2 repeats
+    .venv/bin/python -m benchmarks peers --quick         # 2 clips x 60 frames, 1 repeat
+    .venv/bin/python -m benchmarks peers --variant orb=channel=orb --variant crop=border=crop
+
+Install the peers first: ``bash benchmarks/setup_peers.sh``.
 
 Clips: 640x360, 300 frames at 30 fps, scene ``astronaut``, camera path
 ``static`` (``--path``), shake vibration / impacts / handheld at medium and
@@ -48,7 +50,6 @@ Writes to a temporary folder and the clip cache ``benchmarks/_work/synth``;
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing
 import subprocess
@@ -58,9 +59,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
-import _peers  # noqa: E402
+from . import _common as C
+from . import _peers
 
 CLIPS = [(j, i) for j in ("vibration", "impacts", "handheld") for i in ("medium", "high")]
 QUICK_CLIPS = [("vibration", "medium"), ("handheld", "high")]
@@ -102,8 +102,7 @@ def _jitter(args):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 2)[2],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = C.parser(__name__, __doc__)
     ap.add_argument("--quick", action="store_true", help="smoke run: 2 clips x 60 frames, 1 repeat")
     ap.add_argument("--frames", type=int, default=300, help="frames per clip (default 300)")
     ap.add_argument("--size", default="640x360", help="WxH (default 640x360)")
@@ -233,8 +232,7 @@ def main(argv=None) -> int:
            f"Load average at start of timing: {load_start}; after timing: {load_mid}; at end: {C.loadavg()}. "
            f"{a.repeat} repeat(s); fps are medians. h264 output at crf {crf}, preset {preset} for steadyframe, "
            f"vid.stab and the transcode; python vidstab writes MJPG .avi (OpenCV VideoWriter, no h264).\n"]
-    cmdline = " ".join(["benchmarks/peers.py"] + (argv if argv is not None else sys.argv[1:]))
-    out.append(f"Command: `.venv/bin/python {cmdline}`\n")
+    out.append(f"Command: `{C.command(__name__, argv)}`\n")
     for n in notes:
         out.append(f"> {n}\n")
 

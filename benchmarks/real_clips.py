@@ -1,37 +1,38 @@
-"""Stabilize the real shaky clips of ``../shared/data/real`` and tabulate what happened.
+"""Stabilize every .mp4 clip in a folder of real shaky footage and tabulate what happened.
 
 Real footage has no ground truth, so the table reports what the run itself
 measures: frames in and out, end-to-end fps, mean inliers, frames that fell
 back (and how), the motion-intensity class, and the camera path's roughness
 (RMS second difference of the frame centre, px/frame^2) before and after.
 
-    .venv/bin/python benchmarks/real_clips.py [--data DIR] [--channel klt] [--preset default]
+    .venv/bin/python -m benchmarks real_clips [--data DIR] [--channel klt] [--preset default]
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 from pathlib import Path
 
-from steadyframe.api import stabilize
-from steadyframe.types import SteadyframeError
-
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+from . import _common as C
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    ap.add_argument("--channel", default=None)
-    ap.add_argument("--preset", default="default")
-    args = ap.parse_args()
+def main(argv=None) -> int:
+    ap = C.parser(__name__, __doc__)
+    ap.add_argument("--data", type=Path, default=C.real_data_dir(),
+                    help="folder of .mp4 clips (default %(default)s)")
+    ap.add_argument("--channel", default=None, help="feature channel (default: the preset's)")
+    ap.add_argument("--preset", default="default", help="settings preset (default default)")
+    args = ap.parse_args(argv)
+    from steadyframe.api import stabilize
+    from steadyframe.types import SteadyframeError
+
     clips = sorted(args.data.glob("*.mp4"))
     if not clips:
-        print(f"no clips in {args.data} (the shared data folder is absent here)")
+        print(f"no .mp4 clips in {args.data} (give the folder with --data)")
         return 0
     print(f"preset {args.preset}, channel {args.channel or 'preset default'}\n")
+    print(f"Command: `{C.command(__name__, argv)}`\n")
     print("| clip | size | frames in/out | fps | inliers | fell back | intensity | roughness in -> out |")
     print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:

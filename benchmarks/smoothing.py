@@ -6,22 +6,18 @@ high-frequency misalignment between each corrected frame and its ideal frame
 (``bench.jitter.path_jitter``, cutoff 15 frames), in pixels.  This is what the
 default smoother and radius were chosen from.
 
-    .venv/bin/python benchmarks/smoothing.py            # 12 clips x 300 frames, ~1 min
-    .venv/bin/python benchmarks/smoothing.py --quick
+    .venv/bin/python -m benchmarks smoothing            # 12 clips x 300 frames, ~1 min
+    .venv/bin/python -m benchmarks smoothing --quick    # 8 clips x 90 frames
 """
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import time
 
 import numpy as np
 
-from steadyframe.bench.jitter import path_jitter
-from steadyframe.bench.synth import SynthSpec, synthesize
-from steadyframe.config import build_config
-from steadyframe.pipeline import plan_path
+from . import _common as C
 
 CANDIDATES = [("gaussian", 15), ("gaussian", 20), ("gaussian", 30), ("gaussian", 45), ("gaussian", 60),
               ("kalman", 10), ("kalman", 20), ("kalman-median", 20), ("average", 30), ("median", 30),
@@ -29,17 +25,24 @@ CANDIDATES = [("gaussian", 15), ("gaussian", 20), ("gaussian", 30), ("gaussian",
 
 
 def residual(clip, smoother: str, radius: int) -> float:
+    """High-frequency misalignment (px) left when ``smoother`` plans the path from the exact motions."""
+    from steadyframe.bench.jitter import path_jitter
+    from steadyframe.config import build_config
+    from steadyframe.pipeline import plan_path
+
     size = clip.size
     plan = plan_path(clip.motions(), size, build_config(smoother=smoother, radius=radius))
     shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
     return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), size)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=300)
-    ap.add_argument("--quick", action="store_true", help="fewer clips and frames")
-    args = ap.parse_args()
+def main(argv=None) -> int:
+    ap = C.parser(__name__, __doc__)
+    ap.add_argument("--frames", type=int, default=300, help="frames per clip (default 300)")
+    ap.add_argument("--quick", action="store_true", help="fewer clips and frames (8 clips x 90 frames)")
+    args = ap.parse_args(argv)
+    from steadyframe.bench.synth import SynthSpec, synthesize
+
     n = 90 if args.quick else args.frames
     jitters = ["vibration", "handheld"] if args.quick else ["vibration", "impacts", "handheld"]
     clips = {}
@@ -56,7 +59,9 @@ def main() -> None:
         print(f"| {sm} | {r} | {np.mean(vals):.3f} | {np.median(vals):.3f} | "
               + " | ".join(f"{v:.2f}" for v in vals) + " |")
     print(f"\n({time.perf_counter() - t0:.1f} s)")
+    print(f"\nCommand: `{C.command(__name__, argv)}`")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """Speed of steadyframe by stage and end to end, per channel, on a synthetic clip.
 
-    .venv/bin/python benchmarks/speed.py            # 640x480, 300 frames, handheld medium, 3 repeats
-    .venv/bin/python benchmarks/speed.py --quick    # 60 frames, 1 repeat (smoke run)
+    .venv/bin/python -m benchmarks speed            # 640x480, 300 frames, handheld medium, 3 repeats
+    .venv/bin/python -m benchmarks speed --quick    # 60 frames, 1 repeat (smoke run)
 
 Prints Markdown tables to stdout (progress goes to stderr):
 
@@ -35,18 +35,16 @@ Writes only to a temporary folder and the clip cache ``benchmarks/_work/synth``
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
+import multiprocessing
 import sys
 import tempfile
 import time
-import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _common as C  # noqa: E402
+from . import _common as C
+from . import _peers
 
 CHANNELS = ("klt", "orb", "sift", "akaze")
 STAGES = ("decode", "prepare", "features", "fit", "fallback", "analysis other", "smooth+plan", "warp", "encode")
@@ -142,8 +140,7 @@ def run_transcode_sf(src: str, dst: Path, cfg) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 epilog=__doc__.split("\n\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = C.parser(__name__, __doc__)
     ap.add_argument("--quick", action="store_true", help="smoke run: 60 frames, 1 repeat")
     ap.add_argument("--frames", type=int, default=300, help="clip length (default 300)")
     ap.add_argument("--size", default="640x480", help="WxH of the synthetic clip (default 640x480)")
@@ -173,8 +170,6 @@ def main(argv=None) -> int:
     base_cfg = build_config()
     default_channel = base_cfg.channel.name
     load_start = C.loadavg()
-
-    import _peers
 
     ff_ok = not a.no_ffmpeg and _peers.peers_available()["transcode_ffmpeg"]
 
@@ -240,8 +235,7 @@ def main(argv=None) -> int:
                f"{a.repeat} repeat(s), medians shown. Encoder: {base_cfg.render.codec} crf {base_cfg.render.crf} "
                f"preset {base_cfg.render.preset}. Default channel: {default_channel}; default analysis width "
                f"{base_cfg.analysis.target_width}.\n")
-    out.append(f"Command: `.venv/bin/python benchmarks/speed.py{' --quick' if a.quick else ''}"
-               f"{'' if a.frames == 300 or a.quick else f' --frames {a.frames}'}`\n")
+    out.append(f"Command: `{C.command(__name__, argv)}`\n")
 
     out.append("### Milliseconds per frame by stage (serial, median of repeats)\n")
     hdr = ["channel"] + list(STAGES) + ["sum", "fps (serial)"]

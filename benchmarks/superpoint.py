@@ -1,6 +1,9 @@
 """SuperPoint beside ORB / SIFT / AKAZE / KLT: repeatability, homography accuracy, speed.
 
-    .venv/bin/python benchmarks/superpoint.py [--weights FILE] [--threads 2] [--json out.json]
+    .venv/bin/python -m benchmarks superpoint [--weights FILE] [--threads 2] [--json out.json]
+
+Needs the ``deep`` extra (PyTorch); ONNX rows need the ``onnx`` extra and ALIKED
+rows the ``aliked`` extra.
 
 1. **Held-out warped pairs**: each photograph in
    ``steadyframe.features.superpoint.train.TEST_PHOTOS`` (never used in training)
@@ -8,7 +11,7 @@
    homographies (rotation <= 10 deg, scale 0.9-1.1, mild perspective, shift <= 5 %,
    seed 1234; training uses other photographs).  Per channel:
 
-   * *repeatability* (SuperPoint paper): keypoints of each image mapped into
+   * *repeatability* (as defined for SuperPoint by DeTone et al.): keypoints of each image mapped into
      the other by the true homography; the fraction (inside the other image)
      with a keypoint of the other image within 3 px, averaged both ways.
      ``max_keypoints=500`` for every channel; KLT's Shi-Tomasi corners are its
@@ -31,22 +34,22 @@
    handheld-medium clip (``--e2e-frames``, h264 in and out) for klt, superpoint
    plain and hybrid (torch and ONNX): fps and residual jitter against the
    ideal clip, and the jitter of each mode relative to plain superpoint (the
-   issue's "hybrid within 10 %" target).
+   hybrid mode should stay within 10 % of it).
 
 Ends with the three tables in Markdown.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import os
 import sys
 import time
 
 import cv2
 import numpy as np
+
+from . import _common as C
 
 
 def _homography(rng, w, h):
@@ -199,10 +202,8 @@ def _available(name: str) -> bool:
 
 def bench_e2e(args, modes):
     """``stabilize`` on a synthetic 640x480 clip per mode: fps end to end and residual jitter."""
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import tempfile
 
-    import _common as C
     from steadyframe.api import stabilize
     from steadyframe.bench import SynthSpec, residual_jitter_files
 
@@ -252,20 +253,22 @@ def _tables(res) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv=None) -> int:
+    p = C.parser(__name__, __doc__)
     p.add_argument("--weights", default="", help="SuperPoint state dict (default: the shipped weights)")
     p.add_argument("--threads", type=int, default=2, help="torch / onnxruntime / OpenCV threads")
-    p.add_argument("--size", type=int, nargs=2, default=(320, 240))
+    p.add_argument("--size", type=int, nargs=2, default=(320, 240), metavar=("W", "H"),
+                   help="size of the held-out pairs (default 320 240)")
     p.add_argument("--pairs", type=int, default=5, help="homographies per held-out photo")
-    p.add_argument("--frames", type=int, default=40)
+    p.add_argument("--frames", type=int, default=40, help="frames of the speed test (default 40)")
     p.add_argument("--e2e-frames", type=int, default=150, help="frames of the end-to-end clip")
     p.add_argument("--interval", type=int, default=5, help="hybrid keyframe interval")
-    p.add_argument("--nms", default="fixed", choices=("none", "fixed", "adaptive"))
-    p.add_argument("--skip-pairs", action="store_true")
-    p.add_argument("--skip-speed", action="store_true")
-    p.add_argument("--skip-e2e", action="store_true")
-    p.add_argument("--json", default="")
+    p.add_argument("--nms", default="fixed", choices=("none", "fixed", "adaptive"),
+                   help="SuperPoint non-maximum suppression (default fixed)")
+    p.add_argument("--skip-pairs", action="store_true", help="skip the held-out pairs")
+    p.add_argument("--skip-speed", action="store_true", help="skip the speed test")
+    p.add_argument("--skip-e2e", action="store_true", help="skip the end-to-end runs")
+    p.add_argument("--json", default="", help="also write the raw results here")
     args = p.parse_args(argv)
     import torch
 
@@ -310,6 +313,7 @@ def main(argv=None):
                      dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=args.interval, **sp))]
         res["e2e"] = bench_e2e(args, e2e)
     print(_tables(res))
+    print(f"\nCommand: `{C.command(__name__, argv)}`")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
