@@ -3,20 +3,24 @@
 Reading: :func:`open_source` (files FFmpeg reads, image folders, cameras, URLs)
 yields upright BGR :class:`Frame` objects; :func:`probe` describes a source.
 Writing: :class:`VideoSink` encodes atomically (temporary file, then rename),
-keeping timestamps and optionally the input's audio.
+keeping timestamps and optionally the input's audio; :func:`check_outputs`
+checks every output path of a run before any work starts.
 """
 
 from ._frame import Frame, VideoInfo
 from ._reader import VideoSource, open_source, probe, read_frames
+from ._outputs import OUTPUT_KINDS, check_outputs
 from ._writer import CODECS, VideoSink, check_output_path, ensure_folder, write_frames
 
 __all__ = [
     "CODECS",
+    "OUTPUT_KINDS",
     "Frame",
     "VideoInfo",
     "VideoSink",
     "VideoSource",
     "check_output_path",
+    "check_outputs",
     "ensure_folder",
     "open_source",
     "probe",

@@ -7,8 +7,10 @@ raising once the first frame has been produced.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
+import stat
 import time
 from fractions import Fraction
 from pathlib import Path
@@ -44,6 +46,10 @@ def _av_reason(err: BaseException) -> str:
     """FFmpeg's error text without the errno and the repeated file name."""
     msg = getattr(err, "strerror", None) or str(err)
     return _one_line(msg)
+
+
+def _pts_of(vf) -> int | None:
+    return vf.pts if vf.pts is not None else vf.best_effort_timestamp
 
 
 def _fps_of(rate) -> float | None:
@@ -107,7 +113,7 @@ class PyAVFileSource:
         unknown) for files over ``_COUNT_LIMIT_BYTES``.
         """
         try:
-            if os.path.getsize(self.src) > _COUNT_LIMIT_BYTES:
+            if not os.path.isfile(self.src) or os.path.getsize(self.src) > _COUNT_LIMIT_BYTES:
                 return 0
             n = 0
             with av.open(self.src, mode="r", metadata_errors="ignore") as c:
@@ -165,17 +171,34 @@ class PyAVFileSource:
         raise InputError(f"{self.src}: has no video frames")
 
     def _decode(self):
-        """Raw VideoFrames from the demuxer; problems go to ``self._errors``."""
+        """Raw VideoFrames from the demuxer; problems go to ``self._errors``.
+
+        Frame-threaded decoding (used for speed) drops the pictures an H.264
+        style decoder still holds for reordering when the packet after them is
+        damaged, typically the partial last packet of a truncated file: the
+        worker thread that fails on it never hands them on, and no error
+        reaches the caller.  So when a regular file ends with fewer frames
+        than it had packets, the tail is decoded again single-threaded from the
+        last keyframe (:meth:`_recover_tail`) and the frames found beyond the
+        last one yielded come out too.
+        """
         packets = self._container.demux(self._stream)
         bad = 0
+        self._yielded = 0
+        self._last_pts = None
         while True:
             try:
                 packet = next(packets)
             except StopIteration:
-                return
+                break
             except av.FFmpegError as e:
                 self._errors.append(f"reading stopped after packet {self._packet_count}: {_av_reason(e)}")
-                return
+                # the demuxer gave up before its end-of-stream packet: drain the decoder
+                # ourselves, or the frames its threads still hold are lost
+                for vf in self._drain():
+                    self._note(vf)
+                    yield vf
+                break
             if packet.size:
                 self._packet_count += 1
             try:
@@ -185,10 +208,70 @@ class PyAVFileSource:
                 bad += 1
                 if bad >= _MAX_CONSECUTIVE_ERRORS:
                     self._errors.append(f"gave up after {bad} undecodable packets in a row")
-                    return
+                    break
                 continue
             bad = 0
-            yield from frames
+            for vf in frames:
+                self._note(vf)
+                yield vf
+        if self._yielded < self._packet_count and self._rereadable():
+            for vf in self._recover_tail(self._last_pts):
+                self._note(vf)
+                yield vf
+
+    def _drain(self) -> list:
+        try:
+            return self._stream.codec_context.decode(None)
+        except av.FFmpegError:
+            return []
+
+    def _note(self, vf) -> None:
+        self._yielded += 1
+        pts = _pts_of(vf)
+        if pts is not None and (self._last_pts is None or pts > self._last_pts):
+            self._last_pts = pts
+
+    def _rereadable(self) -> bool:
+        return not self._live and os.path.isfile(self.src)
+
+    def _recover_tail(self, after_pts):
+        """Frames with a timestamp past ``after_pts``, decoded single-threaded.
+
+        Seeks to the keyframe at or before ``after_pts`` (the start when None)
+        in a second handle.  Yields nothing when the file cannot be re-read or
+        its frames carry no timestamps.  Never raises for damaged data.
+        """
+        try:
+            container = av.open(self.src, mode="r", metadata_errors="ignore")
+        except (OSError, av.FFmpegError):
+            return
+        try:
+            st = container.streams[self._stream.index]
+            st.thread_type = "NONE"
+            st.codec_context.thread_count = 1
+            if after_pts is not None:
+                try:
+                    container.seek(after_pts, stream=st, backward=True, any_frame=False)
+                except (OSError, av.FFmpegError):
+                    return
+            bad = 0
+            packets = container.demux(st)
+            while bad < _MAX_CONSECUTIVE_ERRORS:
+                try:
+                    packet = next(packets)
+                    frames = packet.decode()
+                except StopIteration:
+                    return
+                except av.FFmpegError:
+                    bad += 1
+                    continue
+                bad = 0
+                for vf in frames:
+                    pts = _pts_of(vf)
+                    if after_pts is None or (pts is not None and pts > after_pts):
+                        yield vf
+        finally:
+            container.close()
 
     # -- iteration
     def frames(self, start: int, errors: list[str], planes: bool = False) -> Iterator[Frame]:
@@ -225,7 +308,7 @@ class PyAVFileSource:
                 image = vf.to_ndarray(format="bgr24")
             if image is not None:
                 image = rotate_upright(image, rot)
-            pts = vf.pts if vf.pts is not None else vf.best_effort_timestamp
+            pts = _pts_of(vf)
             t = float(pts * tb) if pts is not None and tb is not None else None
             if t is not None:
                 last_time = t
@@ -242,6 +325,12 @@ class PyAVFileSource:
             if self.info.duration - got > max(3.0 / self.info.fps, 0.1):
                 errors.append(f"video ends at {got:.2f} s but the container declares "
                               f"{self.info.duration:.2f} s (file truncated or damaged)")
+
+    def make_live(self) -> None:
+        """Treat the opened source as a stream that can be read only once
+        (unknown length, no re-opening)."""
+        self._live = True
+        self.info = dataclasses.replace(self.info, is_live=True, frame_count=None)
 
     @staticmethod
     def _chain(first, rest):
@@ -400,20 +489,29 @@ def open_backend(src, *, fps: float | None = None):
             except InputError:
                 raise pyav_err from None
         if not live and backend.info.duration is None:  # e.g. an HTTP live stream
-            backend.close()
-            backend = PyAVFileSource(src, live=True, open_options={"timeout": (10.0, 10.0)})
+            backend.make_live()  # not reopened: a single-client server refuses a second connection
         return backend
     if src.startswith("/dev/video"):
         return CaptureSource(src, label=src)
     if src.isdigit() and not os.path.exists(src):
         return CaptureSource(int(src), label=f"camera {src}")
-    p = Path(src)
-    if not p.exists():
-        raise InputError(f"{src}: no such file or directory")
-    if p.is_dir():
+    try:
+        st = os.stat(src)
+    except FileNotFoundError:
+        raise InputError(f"{src}: no such file or directory") from None
+    except OSError as e:
+        raise InputError(f"{src}: cannot be read ({e.strerror or e})") from None
+    if stat.S_ISDIR(st.st_mode):
+        if not os.access(src, os.R_OK | os.X_OK):
+            raise InputError(f"{src}: permission denied")
         return ImageFolderSource(src, fps=fps)
     if not os.access(src, os.R_OK):
         raise InputError(f"{src}: permission denied")
-    if p.stat().st_size == 0:
+    if stat.S_ISFIFO(st.st_mode) or stat.S_ISCHR(st.st_mode):
+        # a named pipe or a device: read once, as it comes (like a live stream)
+        return PyAVFileSource(src, live=True)
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{src}: not a regular file, pipe or device")
+    if st.st_size == 0:
         raise InputError(f"{src}: empty file (0 bytes), not a video")
     return PyAVFileSource(src)

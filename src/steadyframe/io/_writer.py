@@ -99,6 +99,8 @@ def check_output_path(out, inp=None, *, codec: str = "h264") -> Path:
             raise OutputError(f"{out}: output is the same file as the input; choose another output path")
     if p.is_dir():
         raise OutputError(f"{out}: is a directory, expected an output file name")
+    if p.exists() and not p.is_file():
+        raise OutputError(f"{out}: exists and is not a regular file (a device or a pipe)")
     parent = ap.parent
     if not parent.exists():
         raise OutputError(f"{out}: output directory {parent} does not exist")
@@ -236,9 +238,10 @@ class VideoSink:
 
         ext = self.path.suffix.lower()
         fmt = _FORMATS[ext]
-        fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=f".part{ext}")
-        os.close(fd)
         try:
+            fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.",
+                                             suffix=f".part{ext}")
+            os.close(fd)
             self._container = av.open(self._tmp, mode="w", format=fmt)
             self._open_video(spec, key, crf, preset, fmt)
             if audio_from is not None:
@@ -249,6 +252,8 @@ class VideoSink:
                 raise
             if isinstance(e, av.FFmpegError):
                 raise OutputError(f"{path}: cannot set up {key} encoder: {' '.join(str(e).split())}") from None
+            if isinstance(e, OSError):
+                raise OutputError(f"cannot write {path}: {e.strerror or e}") from None
             raise
 
     # ----------------------------------------------------------------- setup
@@ -469,7 +474,10 @@ class VideoSink:
             self._container = None
             self._close_audio()
             self._set_mode(self._tmp)
-            os.replace(self._tmp, self.path)
+            try:
+                os.replace(self._tmp, self.path)
+            except OSError as e:
+                raise OutputError(f"cannot write {self.path}: {e.strerror or e}") from None
             self._tmp = None
             self._done = True
         except BaseException:
@@ -512,7 +520,7 @@ class VideoSink:
         if self._tmp is not None:
             try:
                 os.unlink(self._tmp)
-            except FileNotFoundError:
+            except OSError:
                 pass
             self._tmp = None
 

@@ -1,0 +1,101 @@
+"""check_outputs: every output of a run is checked before any work starts."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from _iosynth import make_clip, pattern_frames
+from steadyframe.io import check_outputs
+from steadyframe.types import OptionError, OutputError
+
+
+def _error(inputs, outputs, *words, **kw) -> str:
+    with pytest.raises(OutputError) as ei:
+        check_outputs(inputs, outputs, **kw)
+    msg = str(ei.value)
+    assert "\n" not in msg, msg
+    for w in words:
+        assert w in msg, msg
+    return msg
+
+
+@pytest.fixture
+def clip(tmp_path):
+    return make_clip(tmp_path / "in.mp4", pattern_frames(2, 32, 24))
+
+
+def test_valid_outputs_come_back_absolute(clip, tmp_path):
+    got = check_outputs(clip, {"video": tmp_path / "o.mp4", "panels": tmp_path / "p.mp4",
+                               "plot": tmp_path / "t.SVG", "transforms": tmp_path / "t.csv", "none": None})
+    assert set(got) == {"video", "panels", "plot", "transforms"}
+    assert all(p.is_absolute() for p in got.values())
+    assert got["plot"] == tmp_path / "t.SVG"
+    assert list(tmp_path.iterdir()) == [clip]  # checking creates nothing
+
+
+@pytest.mark.parametrize("kind,name,words", [
+    ("plot", "out.xyz", [".xyz", ".png"]),
+    ("plot", "out", ["(none)"]),
+    ("transforms", "t.txt", [".txt", ".jsonl"]),
+    ("video", "o.avi", [".avi", "h264"]),
+    ("panels", "p.avi", [".avi", "h264"]),
+])
+def test_extension_must_fit_the_kind(clip, tmp_path, kind, name, words):
+    _error(clip, {kind: tmp_path / name}, name, *words)
+
+
+def test_extension_follows_the_codecs(clip, tmp_path):
+    check_outputs(clip, {"video": tmp_path / "o.avi", "panels": tmp_path / "p.mkv"}, codec="ffv1")
+    _error(clip, {"video": tmp_path / "o.mp4"}, "ffv1", codec="ffv1")
+    _error(clip, {"panels": tmp_path / "p.mp4"}, "ffv1", codec="ffv1")  # lossless panels follow ffv1
+    check_outputs(clip, {"panels": tmp_path / "p.mp4"}, codec="ffv1", panels_codec="h264")
+    with pytest.raises(OptionError):
+        check_outputs(clip, {"video": tmp_path / "o.mp4"}, codec="divx")
+
+
+def test_two_outputs_on_one_path(clip, tmp_path):
+    _error(clip, {"video": tmp_path / "o.mp4", "panels": tmp_path / "o.mp4"}, "same file", "o.mp4")
+    _error(clip, {"plot": tmp_path / "a.png", "video": tmp_path / "v.mp4",
+                  "transforms": tmp_path / "t.csv", "panels": tmp_path / "sub" / ".." / "v.mp4"}, "same file")
+    (tmp_path / "old.mp4").write_bytes(b"old")
+    os.symlink(tmp_path / "old.mp4", tmp_path / "link.mp4")
+    _error(clip, {"video": tmp_path / "old.mp4", "panels": tmp_path / "link.mp4"}, "same file")
+
+
+def test_output_on_an_input(clip, tmp_path):
+    _error(clip, {"panels": clip}, "same file as the input")
+    _error(clip, {"video": tmp_path / "." / "in.mp4"}, "same file as the input")
+    log = tmp_path / "t.jsonl"
+    log.write_text("{}")
+    _error([clip, log], {"transforms": log}, "transforms log", "input")
+    link = tmp_path / "alias.mp4"
+    os.symlink(clip, link)
+    _error(clip, {"video": link}, "same file as the input")
+    check_outputs(["http://example.invalid/x.mp4", 0, None], {"video": tmp_path / "o.mp4"})  # not files
+
+
+def test_folder_missing_directory_or_device(clip, tmp_path):
+    _error(clip, {"plot": tmp_path / "no" / "p.png"}, "does not exist", "plot")
+    (tmp_path / "d.png").mkdir()
+    _error(clip, {"plot": tmp_path / "d.png"}, "is a directory")
+    _error(clip, {"transforms": "/dev/null"}, "not a regular file")
+    (tmp_path / "f").write_text("x")
+    _error(clip, {"plot": tmp_path / "f" / "p.png"}, "not a directory")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
+def test_unwritable_folder(clip, tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        _error(clip, {"transforms": ro / "t.jsonl"}, "not writable")
+    finally:
+        ro.chmod(0o700)
+
+
+def test_unknown_kind_is_a_programming_error(clip, tmp_path):
+    with pytest.raises(ValueError, match="unknown output kind"):
+        check_outputs(clip, {"movie": tmp_path / "o.mp4"})
