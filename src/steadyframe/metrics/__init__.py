@@ -111,6 +111,8 @@ from ._frames import (PSNR_CAP, SSIM_SIGMA, SSIM_WIN, compare_series, edge_densi
                       interframe_series, itf, mse, psnr, psnr_capped, sharpness, ssim)
 from ..intensity import (INTENSITY_BOUNDS, intensity_segments, motion_displacements,
                          motion_intensity)
+from ._output_motion import (JITTER_CUTOFF, MOTION_WIDTH, OutputMotion, flat_border_mask,
+                             hf_jitter_of_track, roughness_from_frames, roughness_of_track)
 from ._registration import CORNER_TOL_PX, corner_error, registration_stats, rmscd
 
 __all__ = [
@@ -125,6 +127,9 @@ __all__ = [
     "INTENSITY_BOUNDS", "motion_intensity", "intensity_segments", "motion_displacements",
     # registration
     "rmscd", "corner_error", "registration_stats", "CORNER_TOL_PX",
+    # motion left in a video, measured on its frames
+    "OutputMotion", "roughness_from_frames", "roughness_of_track", "hf_jitter_of_track",
+    "flat_border_mask", "MOTION_WIDTH", "JITTER_CUTOFF",
     # bundled paths
     "bundled_scores", "crop_distortion", "stability_score",
     "SIFT_RATIO", "RANSAC_PX", "MIN_MATCHES", "LOW_BAND", "MIN_MOTIONS", "STILL_PX",
