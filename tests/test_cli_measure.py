@@ -90,3 +90,22 @@ def test_evaluate_bad_inputs(synth_dir, tmp_path, capsys):
     f.write_text("x")
     line = one_line_error(capsys, main(["evaluate", str(synth_dir / "shaky.mp4"), "--report", str(f)]))
     assert "report" in line
+
+
+def test_report_does_not_follow_a_planted_temporary_link(synth_dir, tmp_path):
+    from steadyframe.evaluate import evaluate
+    from steadyframe.viz import write_report
+
+    folder = tmp_path / "rep"
+    folder.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    for name in (".report.html.tmp", ".report.html.part"):
+        (folder / name).symlink_to(victim)
+    result = evaluate(synth_dir / "shaky.mp4", max_frames=6, bundled=False)
+    path = write_report(result, folder, stills=0)
+    assert victim.read_text() == "keep me"
+    assert "<html" in Path(path).read_text()
+    leftovers = [p.name for p in folder.iterdir() if p.name not in
+                 ("report.html", ".report.html.tmp", ".report.html.part")]
+    assert leftovers == []

@@ -1,4 +1,6 @@
-"""Four-panel comparison frame (seed 001, Figure 5.7)."""
+"""Four-panel comparison frame (original, stabilized and their edge maps), as in
+"Feature Matching-Based Algorithm: A Comprehensive Comparative Analysis for Video
+Stabilization"."""
 
 from __future__ import annotations
 

@@ -2,7 +2,8 @@
 
 One page, ``DIR/report.html``, with every picture inline as a base64 PNG (no
 other file, no network): the summary table, per-frame inter-frame PSNR / SSIM /
-MSE curves of the original and the stabilized video (seed 000's Figures 9-11),
+MSE curves of the original and the stabilized video (as in the dual-channel
+mine-rescue stabilizer's evaluation),
 the stabilized-vs-original curves, SSIM histograms, motion per frame with the
 intensity classes, the estimated camera paths (x, y, angle), the residual
 jitter per frame when an ideal clip was given, and four-panel stills
@@ -18,6 +19,7 @@ import base64
 import html
 import io
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -134,7 +136,7 @@ def _fig_motion(result: dict) -> str:
     ax.set_ylim(0, top)
     ax.set_ylabel("displacement (px)")
     ax.set_xlabel("frame i (motion from frame i-1)")
-    ax.set_title("estimated inter-frame motion and the motion-intensity classes (seed 000)")
+    ax.set_title("estimated inter-frame motion and the motion-intensity classes (low < 1 px <= medium < 3 px <= high)")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
     return _png(fig)
@@ -422,10 +424,35 @@ def write_report(result: dict, folder: str | os.PathLike, *, stills: int = 4,
         raise OutputError(f"cannot create report folder {folder}: {e.strerror or e}") from None
     page = report_html(result, stills=stills, title=title)
     path = folder / "report.html"
-    tmp = folder / ".report.html.tmp"
+    tmp = None
     try:
-        tmp.write_text(page, encoding="utf-8")
+        # a fresh, exclusively created temporary name (never follows a planted link),
+        # renamed over the report only once complete
+        fd, tmp = tempfile.mkstemp(prefix=".report.", suffix=".html.part", dir=folder)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(page)
+        mode = 0o666 & ~_umask()
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
+        tmp = None
     except OSError as e:
         raise OutputError(f"cannot write {path}: {e.strerror or e}") from None
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
     return str(path)
+
+
+def _umask() -> int:
+    """The process umask, read without changing it (other threads may be creating files)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0o022
