@@ -108,7 +108,7 @@ def test_streaming_stabilizer_lags_by_lookahead_and_reduces_jitter(shaky_clip_lo
 
     frames = read_frames(shaky_clip_lossless["shaky"])
     ideal = read_frames(shaky_clip_lossless["ideal"])
-    stab = sf.api.Stabilizer(lookahead=5, radius=10)
+    stab = sf.Stabilizer(lookahead=5, radius=10)
     out = []
     for i, f in enumerate(frames):
         ready = stab.push(f, i / 30)
@@ -135,14 +135,13 @@ def test_presets_run_and_lower_jitter(shaky_clip_lossless, tmp_path, preset):
 
 def test_one_pass_equals_two_pass(shaky_clip_lossless, tmp_path):
     """A window smoother needs only `radius` future frames: one decode gives the two-pass result."""
-    from steadyframe.api import _one_pass_lookahead
     from steadyframe.config import build_config
-    from steadyframe.pipeline import plan_path
+    from steadyframe.engine import one_pass_lookahead, plan_clip
 
     cfg = build_config(radius=8)
-    assert _one_pass_lookahead(cfg) == 8
+    assert one_pass_lookahead(cfg) == 8
     res = stabilize(shaky_clip_lossless["shaky"], tmp_path / "a.mkv", config=cfg)
     assert res.summary["passes"] == 1
     motions = np.stack([r.motion for r in res.reports[1:]])
-    two = plan_path(motions, shaky_clip_lossless["clip"].size, cfg)
+    two = plan_clip(motions, shaky_clip_lossless["clip"].size, cfg)
     np.testing.assert_allclose(res.plan.correction, two.correction, atol=1e-7)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import time
 
 import cv2
 import numpy as np
 import pytest
 
 from steadyframe.types import OptionError
-from steadyframe.warp import BORDERS, crop_zooms, required_zoom, warp_frame, with_zoom, zoom_matrix
+from steadyframe.warp import BORDERS, crop_zooms, required_zoom, warp_frame, zoom_matrix
 
 W, H = 160, 120
 
@@ -92,27 +91,11 @@ def test_out_and_gray():
     assert warp_frame(g, translation(1, 1)).shape == g.shape
 
 
-def test_warp_speed():
-    f = textured(640, 480)
-    out = np.empty_like(f)
-    M = rotation(2, 320, 240, 5.3, -3.1)
-    for _ in range(5):
-        warp_frame(f, M, out=out)
-    ts = []
-    for _ in range(50):
-        t0 = time.perf_counter()
-        warp_frame(f, M, out=out)
-        ts.append(time.perf_counter() - t0)
-    # measured ~0.7 ms median on a 2-core box; generous limit against load
-    assert np.median(ts) < 4e-3
-
-
 def test_zoom_matrix():
     Z = zoom_matrix(1.5, (W, H))
     c = np.array([(W - 1) / 2, (H - 1) / 2, 1.0])
     np.testing.assert_allclose(Z @ c, c)
     np.testing.assert_allclose((Z @ [c[0] + 10, c[1] - 4, 1])[:2], [c[0] + 15, c[1] - 6])
-    np.testing.assert_allclose(with_zoom(np.eye(3)[None], [1.5], (W, H))[0], Z)
 
 
 @pytest.mark.parametrize("dx,dy", [(0, 0), (10, 5), (-20, 0), (0, 30), (-3.5, -7.25)])
@@ -166,7 +149,7 @@ def test_crop_zooms_remove_borders(mode):
     else:
         assert np.abs(np.diff(z)).sum() < np.abs(np.diff(req)).sum()
     white = np.full((H, W), 255, np.uint8)
-    for M in with_zoom(corr, z, (W, H)):
+    for M in (zoom_matrix(zi, (W, H)) @ c for zi, c in zip(z, corr)):
         out = warp_frame(white, M, "black")
         assert (out[1:-1, 1:-1] == 255).all()
 

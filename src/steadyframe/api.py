@@ -1,25 +1,31 @@
-"""Public entry points: :func:`stabilize` for files, :class:`Stabilizer` for frames."""
+"""Public entry points: :func:`stabilize` for files, :class:`Stabilizer` (from :mod:`steadyframe.engine`) for frames."""
 
 from __future__ import annotations
 
 import os
 import time
-from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import cv2
-import numpy as np
 
-from . import pipeline
-from ._threads import BackgroundWriter, prefetch
+from ._threads import prefetch
+from .analysis import MotionAnalyzer
 from .config import Config, build_config
+from .engine import PathPlan, PathStep, Stabilizer, one_pass_lookahead, plan_clip
 from .io import VideoSink, check_output_path, open_source
+from .render import Renderer, make_border
+from .sinks import ThreadedVideo
+from .summary import make_log, summarize
 from .transforms_log import read_log, write_log
 from .types import FrameReport, InputError, OutputError
 
-__all__ = ["stabilize", "RunResult", "Stabilizer", "make_stabilizer"]
+__all__ = ["stabilize", "RunResult", "Stabilizer"]
+
+
+def _no_progress(stage: str, done: int, total: int | None) -> None:
+    return None
 
 Progress = Callable[[str, int, "int | None"], None]
 
@@ -35,7 +41,7 @@ class RunResult:
         document ``steadyframe stabilize --json`` prints).
     reports : list of FrameReport
         One per input frame.
-    plan : pipeline.PathPlan
+    plan : PathPlan
         Trajectory, smoothed path, corrections, zoom.
     outputs : dict
         Paths written, by kind (``video``, ``transforms``, ``panels``, ``plot``).
@@ -44,7 +50,7 @@ class RunResult:
 
     summary: dict
     reports: list[FrameReport]
-    plan: pipeline.PathPlan
+    plan: PathPlan
     outputs: dict[str, str] = field(default_factory=dict)
     config: Config | None = None
 
@@ -104,7 +110,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
         With a one-line message; an existing ``dst`` is left untouched.
     """
     cfg = config if config is not None else build_config(preset, **options)
-    progress = progress or pipeline._no_progress
+    progress = progress or _no_progress
     check_output_path(dst, src, codec=cfg.render.codec)
     for p, what in ((transforms, "transforms log"), (panels, "panels video"), (plot, "plot")):
         _check_side_output(p, src, what)
@@ -112,14 +118,15 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
         if p is not None and Path(p).resolve() == Path(dst).resolve():
             raise OutputError(f"{p} is given as two different outputs")
     t0 = time.perf_counter()
+    lookahead = None if from_transforms is not None else one_pass_lookahead(cfg)
     with open_source(src) as source:
         size = (source.width, source.height)
         info = {"source": str(src), "width": size[0], "height": size[1], "fps": source.fps,
                 "frames": source.frame_count}
         meta = dict(total=source.frame_count, fps=source.fps, time_base=source.time_base,
                     audio=source.has_audio and cfg.render.keep_audio)
-        if from_transforms is None and _one_pass_lookahead(cfg) is not None:
-            reports, plan, n_out = _run_one_pass(source, src, dst, panels, cfg, size, meta, progress)
+        if lookahead is not None:
+            reports, plan, n_out = _run_one_pass(source, src, dst, panels, cfg, size, meta, progress, lookahead)
             decode_errors = list(source.decode_errors)
         else:
             if from_transforms is not None:
@@ -128,13 +135,11 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
                 if total is not None and abs(len(reports) - total) > 1:
                     raise InputError(f"transforms log {from_transforms} has {len(reports)} frames but {src} has {total}")
             else:
-                reports = pipeline.analyze_frames(prefetch(source.frames(planes=True)), cfg, size, progress=progress,
-                                                  total=meta["total"])
+                reports = _analyze(prefetch(source.frames(planes=True)), cfg, size, progress, meta["total"])
             decode_errors = list(source.decode_errors)
             if not reports:
                 raise InputError(f"{src} has no video frames")
-            motions = np.stack([r.motion for r in reports[1:]]) if len(reports) > 1 else np.zeros((0, 3, 3))
-            plan = pipeline.plan_path(motions, size, cfg)
+            plan = plan_clip((r.motion for r in reports[1:]), size, cfg)
             with open_source(src) as again:
                 last = len(plan.correction) - 1
                 # a decoder that yields more frames on the second pass reuses the last correction
@@ -142,8 +147,8 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
                          for i, fr in enumerate(prefetch(again.frames(planes=True))))
                 n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress)
     seconds = time.perf_counter() - t0
-    summary = pipeline.summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
-    summary["passes"] = 1 if (from_transforms is None and _one_pass_lookahead(cfg) is not None) else 2
+    summary = summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
+    summary["passes"] = 1 if lookahead is not None else 2
     summary["frames_out"] = n_out
     summary["size"] = f"{size[0]}x{size[1]}"
     summary["output"] = str(dst)
@@ -152,7 +157,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     outputs = {"video": str(dst)}
     if transforms is not None:
         header = dict(info, config=cfg.to_dict())
-        write_log(transforms, pipeline.make_log(reports, plan, header, summary))
+        write_log(transforms, make_log(reports, plan, header, summary))
         outputs["transforms"] = str(transforms)
     if panels is not None:
         outputs["panels"] = str(panels)
@@ -166,61 +171,48 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     return RunResult(summary, reports, plan, outputs, cfg)
 
 
-def _one_pass_lookahead(cfg: Config) -> int | None:
-    """Lookahead of a single-pass run that gives the same result as two passes, or None.
-
-    Window smoothers (finite ``lag``) need only ``lag`` future frames, so an
-    offline run buffers that many frames instead of decoding the file twice;
-    an explicit ``lookahead`` is a causal run.  Recursive or global smoothers
-    (kalman, l1) and whole-clip crop zooms need the two-pass path.
-    """
-    if cfg.render.border in ("crop", "adaptive"):
-        return None
-    if cfg.smooth.lookahead is not None:
-        return cfg.smooth.lookahead
-    from .smoothing import make_smoother
-
-    return make_smoother(cfg.smooth).lag
+def _analyze(frames, cfg: Config, size, progress: Progress, total: int | None) -> list[FrameReport]:
+    """First pass of a two-pass run: one report per frame (analysed from the luma plane when there is one)."""
+    analyzer = MotionAnalyzer(cfg, *size)
+    reports: list[FrameReport] = []
+    for n, fr in enumerate(frames):
+        reports.append(analyzer.analyze(fr.luma, n, fr.time))
+        progress("analyze", n + 1, total)
+    return reports
 
 
-def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress):
-    """Decode once: analyze, smooth with a bounded lookahead and render in one stream.
+def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, lookahead: int):
+    """Decode once: analyze, follow the path with a bounded lookahead and render in one stream.
 
     Three threads share the work: decoding and analysis-frame preparation, then
-    features + fit + smoothing (this thread), then warping and encoding.
+    features + fit + path (this thread), then warping and encoding.
     """
-    lookahead = _one_pass_lookahead(cfg)
-    stab = pipeline.Stabilizer(replace(cfg, smooth=replace(cfg.smooth, lookahead=lookahead)), render=False)
-    pending: deque = deque()
-    C, S, W, Z = [], [], [], []
+    stab = Stabilizer(replace(cfg, smooth=replace(cfg.smooth, lookahead=lookahead)), render=False)
+    reports: list[FrameReport] = []
+    steps: list[PathStep] = []
 
     def decoded():
         for fr in source.frames(planes=True):
-            luma = fr.luma
-            yield fr, luma, stab.prepare(luma)
+            yield fr, stab.prepare(fr.luma)
 
     def corrected():
         def ready():
-            for fr, luma, gray in prefetch(decoded()):
-                pending.append(fr)
-                yield from stab.push(luma, fr.time, gray=gray)
+            for fr, gray in prefetch(decoded()):
+                yield from stab.push(fr.luma, fr.time, gray=gray, payload=fr)
             yield from stab.flush()
 
         for out in ready():
-            C.append(out.trajectory)
-            S.append(out.smoothed)
-            W.append(out.correction)
-            Z.append(out.zoom)
-            yield pending.popleft(), out.correction
+            reports.append(out.report)
+            steps.append(PathStep(out.index, out.trajectory, out.smoothed, out.correction, out.zoom))
+            yield out.payload, out.correction
 
     n_out = _render(source, dst, panels, corrected(), cfg, size, meta, progress, stage="stabilize")
-    if not stab.reports:
+    if not reports:
         raise InputError(f"{src} has no video frames")
-    plan = pipeline.PathPlan(np.stack(C), np.stack(S), np.stack(W), np.asarray(Z, dtype=np.float64))
-    return stab.reports, plan, n_out
+    return reports, PathPlan.from_steps(steps), n_out
 
 
-def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stage="render") -> int:
+def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Progress, stage="render") -> int:
     """Warp and encode ``(source_frame, correction)`` pairs; returns frames written.
 
     Warping runs in the writer thread, beside the encoder.  Both outputs are
@@ -229,64 +221,31 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress, stag
     from .viz import four_panel
 
     w, h = size
-    border = pipeline._render_border(cfg.render.border)
+    renderer = Renderer(make_border(cfg.render.border, size))
     sink_kw = dict(width=w, height=h, fps=meta["fps"], time_base=meta["time_base"], codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset)
-    n = 0
     audio_from = str(source.path) if meta["audio"] else None
-    with VideoSink(dst, audio_from=audio_from, **sink_kw) as sink:
+    sink = VideoSink(dst, audio_from=audio_from, **sink_kw)
+    try:
         panel_sink = VideoSink(panels, **dict(sink_kw, codec="ffv1" if cfg.render.codec == "ffv1" else "h264")) \
             if panels else None
-        try:
-            def write(item):
-                fr, correction = item
-                img, is_planes = pipeline.warp_picture(fr, correction, border, planes=sink.takes_i420)
-                if is_planes:
-                    sink.write_i420(img, pts=fr.pts)
-                    img = cv2.cvtColor(img, cv2.COLOR_YUV2BGR_I420) if panel_sink is not None else None
-                else:
-                    sink.write(img, pts=fr.pts)
-                if panel_sink is not None:
-                    panel_sink.write(four_panel(fr.image, img), pts=fr.pts)
+    except BaseException:
+        sink.abort()
+        raise
 
-            writer = BackgroundWriter(write, depth=6)
-            try:
-                for item in frames:
-                    writer.submit(item)
-                    n += 1
-                    progress(stage, n, meta["total"])
-            finally:
-                writer.close()
-        except BaseException:
-            if panel_sink is not None:
-                panel_sink.abort()
-            raise
+    def write(item):
+        fr, correction = item
+        img, is_planes = renderer.render(fr, correction, planes=sink.takes_i420)
+        if is_planes:
+            sink.write_i420(img, pts=fr.pts)
+            img = cv2.cvtColor(img, cv2.COLOR_YUV2BGR_I420) if panel_sink is not None else None
+        else:
+            sink.write(img, pts=fr.pts)
         if panel_sink is not None:
-            panel_sink.close()
-    return n
+            panel_sink.write(four_panel(fr.image, img), pts=fr.pts)
 
-
-class Stabilizer(pipeline.Stabilizer):
-    """Frame-by-frame stabilizer with a bounded lookahead.
-
-    Examples
-    --------
-    >>> import cv2
-import numpy as np
-    >>> from steadyframe import Stabilizer
-    >>> stab = Stabilizer(lookahead=2, radius=4)
-    >>> rng = np.random.default_rng(0)
-    >>> frames = [rng.integers(0, 255, (90, 120, 3), dtype=np.uint8) for _ in range(4)]
-    >>> out = [f for fr in frames for f in stab.push(fr)] + stab.flush()
-    >>> [f.index for f in out]
-    [0, 1, 2, 3]
-    """
-
-    def __init__(self, *, preset: str = "default", config: Config | None = None, **options: Any):
-        cfg = config if config is not None else build_config(preset, **options)
-        super().__init__(cfg)
-
-
-def make_stabilizer(preset: str = "default", **options: Any) -> Stabilizer:
-    """A :class:`Stabilizer` built from a preset and flat options."""
-    return Stabilizer(preset=preset, **options)
+    with ThreadedVideo([sink, panel_sink], write) as out:
+        for item in frames:
+            out.submit(item)
+            progress(stage, out.submitted, meta["total"])
+    return out.submitted

@@ -23,6 +23,7 @@ __all__ = [
     "Config",
     "PRESETS",
     "build_config",
+    "with_options",
     "flat_options",
 ]
 
@@ -147,7 +148,7 @@ class ChannelConfig:
     hybrid_interval: int = 0
     deep_threshold: float = 0.0
     deep_width: int = 0
-    deep_runtime: str = "torch"
+    deep_runtime: str = "onnx"
 
     def __post_init__(self):
         _check(not isinstance(self.border, bool) and isinstance(self.border, (int, float))
@@ -393,16 +394,11 @@ def flat_options() -> list[str]:
     return sorted(_FLAT)
 
 
-def build_config(preset: str = "default", **options: Any) -> Config:
-    """A :class:`Config` from a named preset with flat options applied on top.
+def with_options(cfg: Config, **options: Any) -> Config:
+    """``cfg`` with flat ``options`` (see :func:`flat_options`) applied; None values are ignored.
 
-    Options whose value is None are ignored, so command-line defaults of None
-    leave the preset's value.  Unknown option names and values raise
-    :class:`~steadyframe.types.OptionError`.
+    Unknown option names and bad values raise :class:`~steadyframe.types.OptionError`.
     """
-    if preset not in PRESETS:
-        raise OptionError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
-    cfg = PRESETS[preset]
     changes: dict[str, dict[str, Any]] = {}
     for key, value in options.items():
         if value is None:
@@ -416,3 +412,15 @@ def build_config(preset: str = "default", **options: Any) -> Config:
     except TypeError as exc:  # wrong type for a field
         raise OptionError(str(exc)) from None
     return replace(cfg, **parts)
+
+
+def build_config(preset: str = "default", **options: Any) -> Config:
+    """A :class:`Config` from a named preset with flat options applied on top.
+
+    Options whose value is None are ignored, so command-line defaults of None
+    leave the preset's value.  Unknown option names and values raise
+    :class:`~steadyframe.types.OptionError`.
+    """
+    if preset not in PRESETS:
+        raise OptionError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
+    return with_options(PRESETS[preset], **options)

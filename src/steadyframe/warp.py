@@ -6,11 +6,11 @@ pixel centres sit at integer coordinates, so a ``w x h`` frame covers the
 rectangle ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` and its centre is
 ``((w - 1) / 2, (h - 1) / 2)``.
 
-Border policies (:data:`BORDERS`): ``black`` (constant 0), ``replicate``,
-``reflect`` (mirror without repeating the edge pixel), and ``crop`` /
-``adaptive``, for which the caller composes a zoom into the correction first
-(:func:`crop_zooms`, :func:`with_zoom`) and :func:`warp_frame` then samples
-with ``replicate`` as a safety net against sub-pixel slivers.
+Warp border modes (:data:`BORDERS`): ``black`` (constant 0), ``replicate``,
+``reflect`` (mirror without repeating the edge pixel); ``crop`` and
+``adaptive`` sample with ``replicate`` once the caller has composed their zoom
+(:func:`crop_zooms`) into the correction.  The policies themselves, with the
+zoom they choose, live in :mod:`steadyframe.render`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 from .types import OptionError
 
 __all__ = ["BORDERS", "warp_frame", "warp_i420", "chroma_matrix", "zoom_matrix", "required_zoom",
-           "crop_zooms", "with_zoom"]
+           "crop_zooms"]
 
 BORDERS: tuple[str, ...] = ("black", "replicate", "reflect", "crop", "adaptive")
 
@@ -160,19 +160,6 @@ def zoom_matrix(scale: float, size: tuple[int, int]) -> np.ndarray:
     return np.array([[s, 0.0, cx * (1.0 - s)],
                      [0.0, s, cy * (1.0 - s)],
                      [0.0, 0.0, 1.0]])
-
-
-def with_zoom(corrections, zooms, size: tuple[int, int]) -> np.ndarray:
-    """``zoom_matrix(zooms[i]) @ corrections[i]`` for every frame, (N, 3, 3)."""
-    W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
-    z = np.broadcast_to(np.asarray(zooms, dtype=np.float64), (W.shape[0],))
-    w, h = size
-    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
-    Z = np.zeros_like(W)
-    Z[:, 0, 0] = Z[:, 1, 1] = z
-    Z[:, :2, 2] = c * (1.0 - z)[:, None]
-    Z[:, 2, 2] = 1.0
-    return Z @ W
 
 
 def required_zoom(corrections, size: tuple[int, int]) -> np.ndarray:

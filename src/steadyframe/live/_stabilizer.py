@@ -1,6 +1,6 @@
 """:class:`LiveStabilizer`: frames and timestamps in, stabilized frames out.
 
-A thread-safe wrapper around the streaming :class:`steadyframe.pipeline.Stabilizer`
+A thread-safe wrapper around the streaming :class:`steadyframe.engine.Stabilizer`
 with a latency bound (``latency_frames`` future frames), per-frame latency
 measurement, rolling live figures and safe reconfiguration between frames.
 Everything lives on the instance: two instances never share state.
@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, build_config
-from ..pipeline import Stabilizer, _displacement
+from ..config import Config, build_config, with_options
+from ..engine import Stabilizer
+from ..intensity import motion_displacements
 from ..types import FrameReport, OptionError
 
 __all__ = ["LiveFrame", "LiveStabilizer"]
@@ -154,27 +155,8 @@ class LiveStabilizer:
         la = options.pop("latency_frames", None)
         options = {k: v for k, v in options.items() if v is not None}
         with self._lock:
-            cfg = self._cfg
-            if options:
-                from ..config import _FLAT
-
-                changes: dict[str, dict[str, Any]] = {}
-                for key, value in options.items():
-                    if key not in _FLAT:
-                        raise OptionError(f"unknown option {key!r}")
-                    section, name = _FLAT[key]
-                    changes.setdefault(section, {})[name] = value
-                try:
-                    cfg = replace(cfg, **{s: replace(getattr(cfg, s), **c) for s, c in changes.items()})
-                except TypeError as exc:
-                    raise OptionError(str(exc)) from None
-            cfg = _config(cfg.preset, cfg, la, {})
-            from ..features import CHANNELS
-
-            if cfg.channel.name not in CHANNELS.names():
-                raise OptionError(f"unknown channel {cfg.channel.name!r}; choose one of: "
-                                  f"{', '.join(CHANNELS.names())}")
-            new = Stabilizer(cfg)  # validates channel / smoother names before anything changes
+            cfg = _config(self._cfg.preset, with_options(self._cfg, **options), la, {})
+            new = Stabilizer(cfg)  # builds every stage: a bad setting raises before anything changes
             self._pending.extend(self._finish(self._stab.flush(), time.monotonic()))
             self._stab = new
             self._cfg = cfg
@@ -204,22 +186,22 @@ class LiveStabilizer:
         arrival = now if arrival is None else float(arrival)
         with self._lock:
             out, self._pending = self._pending, []
-            size = self._stab._size
+            size = self._stab.size
             if size is not None and size != (frame.shape[1], frame.shape[0]):
                 out.extend(self._finish(self._stab.flush(), now))
                 self._stab = Stabilizer(self._cfg)
                 self._arrivals.clear()
-            idx = self._stab._count
+            idx = self._stab.frames_in
             self._arrivals[idx] = arrival
             t0 = time.perf_counter()
             ready = self._stab.push(frame, timestamp)
             self._process.append(time.perf_counter() - t0)
             self._frames_in += 1
             self._in_times.append(arrival)
-            rep = self._stab.reports[-1]
-            self._stab.reports.clear()  # a live stream never ends: keep memory bounded
+            rep = self._stab.last_report
             if idx > 0:
-                self._disp.append(_displacement(rep.motion, self._stab._size))
+                h, w = frame.shape[:2]
+                self._disp.append(float(motion_displacements(rep.motion[None], (h, w))[0]))
             self._last_inliers = int(rep.n_inliers)
             self._last_status = rep.status.value
             if rep.fell_back:

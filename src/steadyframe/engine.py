@@ -1,0 +1,316 @@
+"""The stabilization engine: one streaming core behind every way of running.
+
+::
+
+    frame ─▶ MotionAnalyzer ─▶ PathFollower (smoother + border policy) ─▶ Renderer ─▶ sinks
+              motion per frame   correction per frame, ``lookahead`` late   picture
+
+* :class:`PathFollower` turns inter-frame motions into corrections.  With a
+  finite ``lookahead`` it emits the correction of frame ``t`` when the motion
+  of frame ``t + lookahead`` arrives (the smoother's stream and the border
+  policy's zoom stream); with ``lookahead=None`` it waits for the whole clip
+  and plans it at once (the smoother's offline result, the border policy's
+  clip-wide zoom).  Both run the same per-frame maths.
+* :class:`Stabilizer` chains analysis, the follower and the renderer for
+  frames pushed one at a time (live, one-pass files).
+* :func:`plan_clip` is the follower over a whole clip's motions (two-pass
+  files, re-rendering from a transforms log).
+
+Nothing here grows with the length of a stream: reports leave with their
+frames (and through an optional callback).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from .analysis import MotionAnalyzer
+from .config import Config, build_config
+from .render import BorderPolicy, Renderer, make_border
+from .smoothing import make_smoother
+from .trajectory import clamp_corrections, corrections, from_params, to_params
+from .types import FrameReport, OptionError
+from .warp import zoom_matrix
+
+__all__ = ["PathPlan", "PathStep", "PathFollower", "plan_clip", "Stabilizer", "StabilizedFrame",
+           "stream_lookahead", "one_pass_lookahead"]
+
+
+@dataclass
+class PathPlan:
+    """Trajectory, smoothed path and per-frame corrections of one clip.
+
+    All arrays have one row per frame: ``trajectory[i]`` maps frame 0 to frame
+    i; ``correction[i]`` (zoom included) maps input frame i to output frame i.
+    """
+
+    trajectory: np.ndarray
+    smoothed: np.ndarray
+    correction: np.ndarray
+    zoom: np.ndarray
+
+    @classmethod
+    def from_steps(cls, steps: list["PathStep"]) -> "PathPlan":
+        if not steps:
+            e = np.zeros((0, 3, 3))
+            return cls(e, e.copy(), e.copy(), np.zeros(0))
+        return cls(np.stack([s.trajectory for s in steps]), np.stack([s.smoothed for s in steps]),
+                   np.stack([s.correction for s in steps]), np.array([s.zoom for s in steps], dtype=np.float64))
+
+
+@dataclass
+class PathStep:
+    """The follower's decision for one frame (see :class:`PathPlan` for the meanings)."""
+
+    index: int
+    trajectory: np.ndarray
+    smoothed: np.ndarray
+    correction: np.ndarray
+    zoom: float
+
+
+def _next_trajectory(C: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    c = motion @ C
+    return c / c[2, 2] if abs(c[2, 2]) > 1e-12 else c
+
+
+def stream_lookahead(cfg: Config) -> int:
+    """Future frames a stream waits for: ``cfg.smooth.lookahead``, else the smoother's lag, else its radius."""
+    if cfg.smooth.lookahead is not None:
+        return int(cfg.smooth.lookahead)
+    lag = make_smoother(cfg.smooth).lag
+    return int(cfg.smooth.radius if lag is None else lag)
+
+
+def one_pass_lookahead(cfg: Config) -> int | None:
+    """Lookahead of a single-decode run that gives the whole-clip result, or None.
+
+    A window smoother needs only ``lag`` future frames and a border policy of
+    lag 0 none, so a file is decoded once with that many frames buffered; an
+    explicit ``lookahead`` is a bounded run by request.  A recursive or global
+    smoother (``kalman``, ``l1``) or a clip-wide zoom needs the whole path:
+    None (analyze, plan, then decode again to render).
+    """
+    if cfg.smooth.lookahead is not None:
+        return int(cfg.smooth.lookahead)
+    border = make_border(cfg.render.border, (2, 2))
+    lag = make_smoother(cfg.smooth).lag
+    if lag is None or border.needs_whole_path:
+        return None
+    return int(lag + (border.lag or 0))
+
+
+class PathFollower:
+    """Inter-frame motions in, per-frame corrections out.
+
+    Parameters
+    ----------
+    cfg : Config
+        Smoother (``cfg.smooth``) and border policy (``cfg.render``).
+    size : (int, int)
+        Frame size ``(width, height)``.
+    lookahead : int or None
+        Future frames the smoother may see; None plans the whole clip at
+        :meth:`flush`.
+    """
+
+    def __init__(self, cfg: Config, size: tuple[int, int], lookahead: int | None):
+        self.size = (int(size[0]), int(size[1]))
+        self.lookahead = lookahead
+        self.smoother = make_smoother(cfg.smooth)
+        self.border: BorderPolicy = make_border(cfg.render.border, self.size, max_zoom=cfg.render.max_zoom,
+                                                radius=max(1, cfg.smooth.radius))
+        self._stream = None if lookahead is None else self.smoother.stream(int(lookahead))
+        self._zooms = None if lookahead is None else self.border.stream()
+        self._C = np.eye(3)
+        self._angle = 0.0
+        self._waiting: deque = deque()   # (index, C) of frames whose smoothed path is not out yet
+        self._params: list[np.ndarray] = []  # whole-clip mode only
+        self.frames_in = 0
+
+    def push(self, motion: np.ndarray | None) -> list[PathStep]:
+        """Add the next frame's motion from the previous frame (None or ignored for the first)."""
+        if self.frames_in > 0:
+            self._C = _next_trajectory(self._C, np.asarray(motion, dtype=np.float64))
+        p = to_params(self._C[None], self.size)[0]
+        p[2] += 2 * math.pi * round((self._angle - p[2]) / (2 * math.pi))  # keep the angle continuous
+        self._angle = p[2]
+        self._waiting.append((self.frames_in, self._C.copy()))
+        self.frames_in += 1
+        if self._stream is None:
+            self._params.append(p)
+            return []
+        return self._steps(self._stream.push(p))
+
+    def flush(self) -> list[PathStep]:
+        """End of the clip: the corrections of every frame still waiting."""
+        if self._stream is not None:
+            return self._steps(self._stream.flush())
+        if not self._waiting:
+            return []
+        C = np.stack([c for _, c in self._waiting])
+        S = from_params(self.smoother.smooth(np.stack(self._params)), self.size)
+        W, _ = clamp_corrections(corrections(C, S), self.size)
+        zoom = np.asarray(self.border.plan(W), dtype=np.float64)
+        W = self.border.apply(W, zoom)
+        steps = [PathStep(i, c, s, w, float(z)) for (i, c), s, w, z in zip(self._waiting, S, W, zoom)]
+        self._waiting.clear()
+        self._params.clear()
+        return steps
+
+    def _steps(self, ready) -> list[PathStep]:
+        out = []
+        for idx, ps in ready:
+            i, C = self._waiting.popleft()
+            assert i == idx, (i, idx)
+            S = from_params(np.asarray(ps)[None], self.size)[0]
+            W = S @ np.linalg.inv(C)
+            W = clamp_corrections(W / W[2, 2], self.size)[0][0]
+            zoom = float(self._zooms.step(W))
+            if zoom != 1.0:
+                W = zoom_matrix(zoom, self.size) @ W
+            out.append(PathStep(i, C, S, W, zoom))
+        return out
+
+
+def plan_clip(motions: Iterable[np.ndarray] | np.ndarray, size: tuple[int, int], cfg: Config) -> PathPlan:
+    """The whole clip's plan from its inter-frame ``motions`` ((N-1, 3, 3): frame i to i+1).
+
+    Offline (``cfg.smooth.lookahead`` None) the smoother sees the whole path;
+    otherwise each frame sees ``lookahead`` future frames, as a live run would.
+    """
+    follower = PathFollower(cfg, size, cfg.smooth.lookahead)
+    steps = follower.push(None)
+    for m in motions:
+        steps += follower.push(m)
+    return PathPlan.from_steps(steps + follower.flush())
+
+
+@dataclass
+class StabilizedFrame:
+    """One output frame of :class:`Stabilizer`.
+
+    ``correction`` maps input pixels of frame ``index`` to ``image``'s pixels
+    (``image`` is None when the stabilizer does not render); ``payload`` is
+    what was pushed with the frame; ``latency_frames`` is how many frames
+    after this one had to arrive first.
+    """
+
+    image: np.ndarray | None
+    index: int
+    time: float | None
+    correction: np.ndarray
+    report: FrameReport
+    latency_frames: int = 0
+    trajectory: np.ndarray | None = None
+    smoothed: np.ndarray | None = None
+    zoom: float = 1.0
+    payload: Any = None
+
+
+class Stabilizer:
+    """Stabilizes frames pushed one at a time, with a bounded lookahead.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Full settings; else ``preset`` with flat ``options`` on top
+        (:func:`steadyframe.config.build_config`).
+    render : bool
+        Warp each frame (``StabilizedFrame.image``); False leaves the warping
+        to the caller (``StabilizedFrame.correction``), e.g. in another thread.
+    on_report : callable, optional
+        Called with each frame's :class:`FrameReport` as soon as it is analysed.
+
+    The output for frame ``t`` is returned by the ``push`` of frame
+    ``t + lookahead`` (:attr:`lookahead`, from ``cfg.smooth.lookahead``, else
+    the smoother's window), or by :meth:`flush` at the end.  Holds at most
+    ``lookahead + 1`` frames.  Not thread-safe: one instance per stream.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from steadyframe import Stabilizer
+    >>> stab = Stabilizer(lookahead=2, radius=4)
+    >>> rng = np.random.default_rng(0)
+    >>> frames = [rng.integers(0, 255, (90, 120, 3), dtype=np.uint8) for _ in range(4)]
+    >>> out = [f for fr in frames for f in stab.push(fr)] + stab.flush()
+    >>> [f.index for f in out]
+    [0, 1, 2, 3]
+    """
+
+    def __init__(self, config: Config | None = None, *, preset: str = "default", render: bool = True,
+                 on_report: Callable[[FrameReport], None] | None = None, **options: Any):
+        self.cfg = config if config is not None else build_config(preset, **options)
+        self.render = render
+        self.on_report = on_report
+        self.lookahead = stream_lookahead(self.cfg)
+        # validate every stage now, so a bad setting fails here and not at the first frame
+        make_smoother(self.cfg.smooth)
+        self._renderer = Renderer(make_border(self.cfg.render.border, (2, 2)))
+        from .features import make_channel
+
+        make_channel(self.cfg.channel)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new stream: drop buffered frames, the trajectory and the frame size."""
+        self._analyzer: MotionAnalyzer | None = None
+        self._follower: PathFollower | None = None
+        self._buffer: deque = deque()
+        self.size: tuple[int, int] | None = None
+        self.frames_in = 0
+        self.last_report: FrameReport | None = None
+
+    def _start(self, frame: np.ndarray) -> None:
+        h, w = frame.shape[:2]
+        self.size = (w, h)
+        self._analyzer = MotionAnalyzer(self.cfg, w, h)
+        self._follower = PathFollower(self.cfg, self.size, self.lookahead)
+        self._renderer = Renderer(self._follower.border)
+
+    def prepare(self, frame: np.ndarray) -> np.ndarray:
+        """Analysis frame of ``frame`` (stateless; for preparing frames in another thread)."""
+        if self._analyzer is None:
+            self._start(frame)
+        return self._analyzer.prepare(frame)
+
+    def push(self, frame: np.ndarray, time_s: float | None = None, *, gray: np.ndarray | None = None,
+             payload: Any = None) -> list[StabilizedFrame]:
+        """Add the next frame (BGR or grey); return the frames that became ready, in order.
+
+        ``gray`` may carry the frame's analysis frame from :meth:`prepare`;
+        ``payload`` travels with the frame to its output (a decoded frame
+        object, for instance, that the caller renders itself).
+        """
+        if self._analyzer is None:
+            self._start(frame)
+        elif self.size != (frame.shape[1], frame.shape[0]):
+            raise OptionError(f"frame size changed from {self.size[0]}x{self.size[1]} to "
+                              f"{frame.shape[1]}x{frame.shape[0]}; call reset()")
+        rep = self._analyzer.analyze(frame, self.frames_in, time_s, gray=gray)
+        self.last_report = rep
+        if self.on_report is not None:
+            self.on_report(rep)
+        self._buffer.append((frame if self.render else None, time_s, rep, payload))
+        self.frames_in += 1
+        return self._emit(self._follower.push(rep.motion))
+
+    def flush(self) -> list[StabilizedFrame]:
+        """Return every frame still buffered (end of stream)."""
+        return self._emit(self._follower.flush()) if self._follower is not None else []
+
+    def _emit(self, steps: list[PathStep]) -> list[StabilizedFrame]:
+        out = []
+        for st in steps:
+            frame, t, rep, payload = self._buffer.popleft()
+            img = self._renderer.render(frame, st.correction)[0] if self.render else None
+            out.append(StabilizedFrame(img, st.index, t, st.correction, rep,
+                                       latency_frames=self.frames_in - 1 - st.index, trajectory=st.trajectory,
+                                       smoothed=st.smoothed, zoom=st.zoom, payload=payload))
+        return out

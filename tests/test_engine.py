@@ -1,0 +1,128 @@
+"""The streaming core: every way of running gives the same corrections.
+
+``tests/data/engine_golden.npz`` holds, for one deterministic synthetic clip
+(40 frames, 480x270, high vibration on a pan), the inter-frame motions and the
+corrections that the previous implementation (three separate loops: offline
+two-pass, offline one-pass and live) produced for the default settings,
+``border=crop``, ``border=adaptive``, ``smoother=kalman``, an explicit
+lookahead, the ``uav`` preset and the live stabilizer.  Feeding the same motions
+to the one engine must give the same corrections, within 0.01 px anywhere in
+the frame.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from steadyframe.config import build_config
+from steadyframe.engine import PathFollower, Stabilizer, one_pass_lookahead, plan_clip
+from steadyframe.warp import required_zoom
+
+GOLDEN = np.load(Path(__file__).parent / "data" / "engine_golden.npz")
+SIZE = tuple(int(v) for v in GOLDEN["size"])
+
+RUNS = {
+    "default": dict(preset="default"),
+    "crop": dict(preset="default", border="crop"),
+    "adaptive": dict(preset="default", border="adaptive"),
+    "kalman": dict(preset="default", smoother="kalman"),
+    "lookahead5": dict(preset="default", lookahead=5, radius=10),
+    "uav": dict(preset="uav"),
+    "live": dict(preset="realtime", lookahead=3),
+}
+
+
+def _corner_error(a: np.ndarray, b: np.ndarray) -> float:
+    w, h = SIZE
+    pts = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1], [w / 2, h / 2, 1]], float).T
+    pa, pb = a @ pts, b @ pts
+    return float(np.abs(pa[:, :2] / pa[:, 2:] - pb[:, :2] / pb[:, 2:]).max())
+
+
+def _follow(cfg, motions, lookahead):
+    f = PathFollower(cfg, SIZE, lookahead)
+    steps = f.push(None)
+    for m in motions[1:]:
+        steps += f.push(m)
+    steps += f.flush()
+    assert [s.index for s in steps] == list(range(len(motions)))
+    return np.stack([s.correction for s in steps])
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_engine_reproduces_previous_corrections(name):
+    opts = dict(RUNS[name])
+    cfg = build_config(opts.pop("preset"), **opts)
+    motions = GOLDEN[f"{name}_motions"]
+    want = GOLDEN[name]
+    if name == "live":
+        got = _follow(cfg, motions, 3)
+    else:
+        la = one_pass_lookahead(cfg)
+        got = _follow(cfg, motions, la)  # what a file run does: one pass when it can, else the whole clip
+        if la is None:
+            plan = plan_clip(motions[1:], SIZE, cfg)
+            np.testing.assert_allclose(plan.correction, got, atol=1e-9)
+    assert _corner_error(got, want) < 0.01, name
+
+
+def test_window_smoother_stream_equals_whole_clip_plan():
+    """Offline, a lookahead of the smoother's lag gives exactly the whole-clip plan."""
+    cfg = build_config(radius=8)
+    motions = GOLDEN["default_motions"]
+    whole = _follow(cfg, motions, None)
+    streamed = _follow(cfg, motions, one_pass_lookahead(cfg))
+    assert one_pass_lookahead(cfg) == 8
+    np.testing.assert_allclose(streamed, whole, atol=1e-9)
+
+
+def _shaky_motions(n=120, amp=6.0, seed=1):
+    rng = np.random.default_rng(seed)
+    out = [np.eye(3)]
+    for i in range(1, n):
+        m = np.eye(3)
+        m[0, 2] = amp * np.sin(i * 1.3) + rng.normal(0, 1.5)
+        m[1, 2] = amp * np.cos(i * 0.7) + rng.normal(0, 1.5)
+        th = np.deg2rad(rng.normal(0, 0.4))
+        m[:2, :2] = [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
+        out.append(m)
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("border", ["crop", "adaptive"])
+@pytest.mark.parametrize("lookahead", [0, 3, 10])
+def test_crop_and_adaptive_keep_borders_out_with_a_bounded_lookahead(border, lookahead):
+    cfg = build_config(border=border, max_zoom=3.0, lookahead=lookahead, radius=10)
+    W = _follow(cfg, _shaky_motions(), lookahead)
+    need = required_zoom(W, SIZE)
+    assert np.all(need <= 1.0 + 1e-6), need.max()
+    zoom = np.array([np.sqrt(abs(np.linalg.det(w[:2, :2]))) for w in W])
+    assert zoom.max() > 1.01  # the shake needed a zoom: the test is not vacuous
+    if border == "crop":
+        assert np.all(np.diff(zoom) >= -1e-6)  # a crop never zooms back out mid-clip
+
+
+def test_stabilizer_holds_at_most_lookahead_plus_one_frames():
+    rng = np.random.default_rng(0)
+    base = rng.integers(0, 255, (72, 96, 3), dtype=np.uint8)
+    stab = Stabilizer(lookahead=4, radius=4)
+    seen = []
+    for i in range(30):
+        out = stab.push(np.roll(base, i % 3, axis=1), i / 30)
+        assert len(stab._buffer) <= stab.lookahead + 1
+        seen += [o.index for o in out]
+        assert stab.last_report is not None and stab.last_report.index == i
+    seen += [o.index for o in stab.flush()]
+    assert seen == list(range(30)) and stab.frames_in == 30
+
+
+def test_bad_settings_fail_at_construction_not_at_the_first_frame():
+    from steadyframe.types import OptionError
+
+    with pytest.raises(OptionError):
+        Stabilizer(channel="no-such-channel")
+    with pytest.raises(OptionError):
+        Stabilizer(border="no-such-border")
