@@ -1,11 +1,12 @@
 import math
 
+import cv2
 import numpy as np
 import pytest
 
 from steadyframe.metrics import (INTENSITY_BOUNDS, corner_error, intensity_segments,
-                                 motion_displacements, motion_intensity, registration_stats,
-                                 rmscd)
+                                 motion_displacements, motion_intensity, register_pair,
+                                 registration_stats, rmscd)
 from steadyframe.types import InputError
 
 
@@ -116,3 +117,51 @@ def test_corner_error():
     T[0, 2] = 1.5
     assert corner_error(T, np.eye(3), (100, 100)) == pytest.approx(1.5)
     assert corner_error(np.eye(3), np.eye(3), (10, 10)) == 0.0
+
+
+def _shift(img, dx, dy):
+    """img moved by (dx, dy) px, black where nothing came in."""
+    M = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_NEAREST,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def test_register_pair_masks_each_alignment_in_its_own_frame(photo):
+    ref = photo.copy()
+    ref[ref.max(axis=2) <= 8] = 9          # no black in the picture itself
+    test = _shift(ref, 100, 0)              # content moved 100 px right, black on the left
+    motion = np.array([[1, 0, 100], [0, 1, 0], [0, 0, 1]], float)   # ref p -> test p + 100
+    r = register_pair(ref, test, motion, min_overlap=0.1)
+    # registered: the 156 columns the frames share, compared in the reference's frame
+    assert r["registered"] == pytest.approx(0.0, abs=1e-9)
+    assert r["overlap"] == pytest.approx((256 - 100 - 2) / 256, rel=0.01)  # eroded by 2 px
+    # mixing the test frame's own mask (its left 100 columns) into the registered
+    # comparison would leave 56 - 4 columns, below the 25 % asked for here
+    assert math.isfinite(register_pair(ref, test, motion, min_overlap=0.25)["registered"])
+    # unregistered: both frames on one grid, their own content masks
+    assert r["unregistered"] > 10
+
+
+def test_register_pair_identity_is_already_registered(photo):
+    r = register_pair(photo, photo, np.eye(3))
+    assert r["identity"] and r["registered"] == r["unregistered"] == 0.0
+    near = np.eye(3)
+    near[0, 2] = 0.3
+    r = register_pair(photo, photo, near)
+    assert not r["identity"] and r["registered"] > 0
+
+
+def test_already_registered_pairs_count_as_correct():
+    # 4 attempts: two real fits (one correct), two steady pairs whose fit gave up
+    vals = np.array([2.0, 9.0, np.nan, np.nan])
+    unreg = np.array([8.0, 8.0, 1.5, 1.5])
+    ok = np.array([True, True, False, False])
+    base = registration_stats(vals, succeeded=ok, unregistered=unreg)
+    assert base["reliability"] == pytest.approx(0.25)
+    steady = registration_stats(vals, succeeded=ok, unregistered=unreg,
+                                already_registered=[False, False, True, True])
+    assert steady["reliability"] == pytest.approx(0.75)
+    assert steady["already_registered"] == 2 and steady["succeeded"] == 4
+    assert steady["mean_rmscd"] == pytest.approx(np.mean([2.0, 9.0, 1.5, 1.5]))
+    with pytest.raises(InputError, match="already_registered"):
+        registration_stats(vals, already_registered=[True])

@@ -113,7 +113,8 @@ from ..intensity import (INTENSITY_BOUNDS, intensity_segments, motion_displaceme
                          motion_intensity)
 from ._output_motion import (JITTER_CUTOFF, MOTION_WIDTH, OutputMotion, flat_border_mask,
                              hf_jitter_of_track, roughness_from_frames, roughness_of_track)
-from ._registration import CORNER_TOL_PX, corner_error, registration_stats, rmscd
+from ._registration import (CORNER_TOL_PX, IDENTITY_PX, corner_error, register_pair,
+                            registration_stats, rmscd)
 
 __all__ = [
     # frame pairs
@@ -126,7 +127,8 @@ __all__ = [
     # motion intensity
     "INTENSITY_BOUNDS", "motion_intensity", "intensity_segments", "motion_displacements",
     # registration
-    "rmscd", "corner_error", "registration_stats", "CORNER_TOL_PX",
+    "rmscd", "corner_error", "register_pair", "registration_stats", "CORNER_TOL_PX",
+    "IDENTITY_PX",
     # motion left in a video, measured on its frames
     "OutputMotion", "roughness_from_frames", "roughness_of_track", "hf_jitter_of_track",
     "flat_border_mask", "MOTION_WIDTH", "JITTER_CUTOFF",
