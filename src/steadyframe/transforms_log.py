@@ -4,15 +4,25 @@ Specified in ``docs/transforms-log.md``.  JSON lines (``.jsonl``/``.json``) or
 CSV (``.csv``); version :data:`FORMAT_VERSION`.  The log keeps the *raw*
 inter-frame motions, so a video can be re-rendered from it with another
 smoother or border policy without re-analysis (:func:`read_log`).
+
+Every field of :class:`~steadyframe.types.FrameReport` is written and read
+back (the columns are derived from the dataclass, so a field added there
+round-trips without a change here); a malformed file gives one InputError
+naming the line, never another exception.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
+import dataclasses
+import io
 import json
+import math
 import os
 import tempfile
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -20,13 +30,17 @@ import numpy as np
 
 from .types import FitStatus, FrameReport, InputError, OutputError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "TransformsLog", "write_log", "read_log"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "TransformsLog", "write_log", "read_log", "stack_reports"]
 
 FORMAT = "steadyframe-transforms"
 FORMAT_VERSION = 1
 
-_MAT = ("motion", "trajectory", "smoothed", "correction")
-_CSV_SCALARS = ("index", "time", "status", "reason", "keypoints", "matches", "inliers", "rmse", "zoom")
+#: Per-frame path matrices of the plan (not FrameReport fields).
+_PLAN_MATS = ("trajectory", "smoothed", "correction")
+#: The first CSV columns, in this order (the other scalar fields follow).
+_CSV_FIRST = ("index", "time", "status", "reason", "keypoints", "matches", "inliers", "rmse", "zoom")
+#: FrameReport fields stored under a shorter key.
+_KEYS = {"n_keypoints": "keypoints", "n_matches": "matches", "n_inliers": "inliers"}
 
 
 @dataclass
@@ -62,126 +76,427 @@ class TransformsLog:
         return np.stack([r.motion for r in self.reports[1:]])
 
 
-def _num(x: float) -> float | None:
-    x = float(x)
-    return x if np.isfinite(x) else None
+# ------------------------------------------------------------------ the fields
+
+
+class _Bad(ValueError):
+    """A value in one line of the log is malformed (message names the key)."""
+
+
+def _need_int(v, key: str, lo: int = 0) -> int:
+    if isinstance(v, str):
+        try:
+            v = int(v.strip())
+        except ValueError:
+            raise _Bad(f"{key} must be an integer, got {v!r}") from None
+    if isinstance(v, float) and math.isfinite(v) and v == int(v):
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise _Bad(f"{key} must be an integer, got {v!r}")
+    if v < lo:
+        raise _Bad(f"{key} must be >= {lo}, got {v}")
+    return v
+
+
+def _need_float(v, key: str, *, finite: bool = False) -> float:
+    """A number (NaN/inf allowed unless ``finite``); None/"" is NaN."""
+    if v is None or v == "":
+        if finite:
+            raise _Bad(f"{key} is missing")
+        return float("nan")
+    if isinstance(v, bool):
+        raise _Bad(f"{key} must be a number, got {v!r}")
+    try:
+        x = float(v)
+    except (TypeError, ValueError, OverflowError):
+        raise _Bad(f"{key} must be a number, got {_short(v)}") from None
+    if finite and not math.isfinite(x):
+        raise _Bad(f"{key} must be finite, got {v!r}")
+    return x
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _json_value(v):
+    """``v`` as plain JSON data (numpy scalars and arrays become numbers and lists)."""
+    if isinstance(v, dict):
+        return {str(k): _json_value(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_json_value(x) for x in v]
+    if isinstance(v, Enum):
+        return v.value
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        return x if math.isfinite(x) else None
+    return v
+
+
+@dataclass(frozen=True)
+class _Field:
+    """How one FrameReport field is stored.
+
+    ``kind``: ``matrix`` (3x3, 9 numbers), ``enum``, ``int``, ``float``,
+    ``time`` (float or None), ``str``, ``json`` (dicts and lists; a JSON text
+    cell in CSV).
+    """
+
+    name: str
+    key: str
+    kind: str
+    default: Any
+    enum: type | None = None
+
+
+def _kind_of(f: dataclasses.Field) -> tuple[str, Any, type | None]:
+    if f.default is not dataclasses.MISSING:
+        sample = f.default
+    elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+        sample = f.default_factory()  # type: ignore[misc]
+    else:
+        sample = dataclasses.MISSING
+    t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    if isinstance(sample, np.ndarray):
+        return "matrix", sample, None
+    if isinstance(sample, Enum):
+        return "enum", sample, type(sample)
+    if isinstance(sample, (dict, list, tuple)):
+        return "json", sample, None
+    if isinstance(sample, bool) or t == "bool":
+        return "json", sample, None
+    if isinstance(sample, int) or t == "int":
+        return "int", sample, None
+    if sample is None and "float" in t:
+        return "time", sample, None
+    if isinstance(sample, float) or t.startswith("float"):
+        return "float", sample, None
+    if isinstance(sample, str) or t == "str":
+        return "str", sample, None
+    return "json", sample, None
+
+
+def _report_fields() -> tuple[_Field, ...]:
+    out = []
+    for f in dataclasses.fields(FrameReport):
+        kind, default, enum = _kind_of(f)
+        out.append(_Field(f.name, _KEYS.get(f.name, f.name), kind, default, enum))
+    return tuple(out)
+
+
+_FIELDS = _report_fields()
+
+
+def _encode(fd: _Field, v):
+    if fd.kind == "matrix":
+        return [float(x) for x in np.asarray(v, dtype=np.float64).ravel()]
+    return _json_value(v)
+
+
+def _decode(fd: _Field, v) -> Any:
+    """The FrameReport value of field ``fd`` from its stored form ``v`` (None: missing)."""
+    k, key = fd.kind, fd.key
+    if v is None or (isinstance(v, str) and v == "" and k != "str"):
+        if fd.default is dataclasses.MISSING or k == "matrix":
+            raise _Bad(f"{key} is missing")
+        return copy.deepcopy(fd.default)
+    if k == "matrix":
+        return _matrix(v, key)
+    if k == "enum":
+        try:
+            return fd.enum(v)
+        except (ValueError, TypeError):
+            allowed = ", ".join(str(m.value) for m in fd.enum)
+            raise _Bad(f"{key} must be one of {allowed}, got {_short(v)}") from None
+    if k == "int":
+        return _need_int(v, key)
+    if k == "float":
+        return _need_float(v, key)
+    if k == "time":
+        x = _need_float(v, key)
+        return x if math.isfinite(x) else None
+    if k == "str":
+        if not isinstance(v, str):
+            raise _Bad(f"{key} must be a string, got {_short(v)}")
+        return v
+    # json
+    if isinstance(v, str) and not isinstance(fd.default, str):
+        try:
+            v = json.loads(v)
+        except (ValueError, RecursionError):
+            raise _Bad(f"{key} is not valid JSON") from None
+    if isinstance(fd.default, dict) and not isinstance(v, dict):
+        raise _Bad(f"{key} must be an object, got {_short(v)}")
+    if isinstance(fd.default, dict) and any(not isinstance(x, (int, float)) or isinstance(x, bool)
+                                            for x in v.values()):
+        raise _Bad(f"{key} must map names to numbers")
+    return v
+
+
+def _matrix(v, key: str) -> np.ndarray:
+    if v is None:
+        raise _Bad(f"{key} is missing")
+    if isinstance(v, str) or not isinstance(v, (list, tuple)) or len(v) != 9:
+        raise _Bad(f"{key} must be 9 numbers")
+    m = np.array([_need_float(x, key, finite=True) for x in v], dtype=np.float64)
+    return m.reshape(3, 3)
+
+
+# ----------------------------------------------------------------- writing
 
 
 def _rows(log: TransformsLog):
     for i, r in enumerate(log.reports):
-        yield {
-            "index": r.index,
-            "time": r.time,
-            "status": r.status.value,
-            "reason": r.reason,
-            "keypoints": r.n_keypoints,
-            "matches": r.n_matches,
-            "inliers": r.n_inliers,
-            "rmse": _num(r.rmse),
-            "zoom": _num(log.zoom[i]),
-            "motion": np.asarray(r.motion, dtype=float).ravel().tolist(),
-            "trajectory": log.trajectory[i].ravel().tolist(),
-            "smoothed": log.smoothed[i].ravel().tolist(),
-            "correction": log.correction[i].ravel().tolist(),
-            "timings_ms": {k: round(v, 3) for k, v in r.timings_ms.items()},
-        }
+        row = {fd.key: _encode(fd, getattr(r, fd.name)) for fd in _FIELDS}
+        row["zoom"] = _json_value(float(log.zoom[i]))
+        for m in _PLAN_MATS:
+            row[m] = [float(x) for x in np.asarray(getattr(log, m)[i], dtype=np.float64).ravel()]
+        yield row
+
+
+def _csv_columns() -> tuple[list[str], list[str]]:
+    """(scalar columns, matrix names): the CSV table's columns are the scalars
+    then ``<matrix>_0 .. <matrix>_8`` for each matrix."""
+    keys = [fd.key for fd in _FIELDS if fd.kind != "matrix"] + ["zoom"]
+    scalars = [k for k in _CSV_FIRST if k in keys] + [k for k in keys if k not in _CSV_FIRST]
+    mats = [fd.key for fd in _FIELDS if fd.kind == "matrix"] + list(_PLAN_MATS)
+    return scalars, mats
+
+
+_CSV_SCALARS, _CSV_MATS = _csv_columns()
+
+
+def _csv_cell(v) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, (dict, list)):
+        return json.dumps(v, default=str)
+    return v
+
+
+def _new_file_mode(path: Path) -> int:
+    """The mode a plain ``open(path, "w")`` would give: the existing file's, else 0666 less the umask."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def write_log(path: str | os.PathLike, log: TransformsLog) -> Path:
-    """Write ``log`` to ``path`` (format by extension: ``.csv`` or JSON lines), atomically."""
+    """Write ``log`` to ``path`` (format by extension: ``.csv`` or JSON lines), atomically.
+
+    The file appears complete or not at all (a temporary file next to it is
+    renamed onto it); its mode follows the umask (an existing file keeps its
+    mode).  OutputError (one line) when it cannot be written.
+    """
     path = Path(path)
     header = dict(log.header, format=FORMAT, version=FORMAT_VERSION)
-    if not path.parent.exists():
+    if not path.parent.is_dir():
         raise OutputError(f"cannot write transforms log {path}: directory {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".sf-", suffix=path.suffix, dir=path.parent)
+    tmp = None
     try:
-        with os.fdopen(fd, "w", newline="") as f:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".part{path.suffix}", dir=path.parent)
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
             if path.suffix.lower() == ".csv":
-                f.write("# " + json.dumps(header) + "\n")
-                cols = list(_CSV_SCALARS) + [f"{m}_{k}" for m in _MAT for k in range(9)]
+                f.write("# " + json.dumps(_json_value(header), default=str) + "\n")
+                scalars, mats = _CSV_SCALARS, _CSV_MATS
                 w = csv.writer(f)
-                w.writerow(cols)
+                w.writerow(scalars + [f"{m}_{k}" for m in mats for k in range(9)])
                 for row in _rows(log):
-                    w.writerow([row[c] if row[c] is not None else "" for c in _CSV_SCALARS]
-                               + [v for m in _MAT for v in row[m]])
+                    w.writerow([_csv_cell(row[c]) for c in scalars] + [v for m in mats for v in row[m]])
                 if log.summary:
-                    f.write("# summary " + json.dumps(log.summary) + "\n")
+                    f.write("# summary " + json.dumps(_json_value(log.summary), default=str) + "\n")
             else:
-                f.write(json.dumps(header) + "\n")
+                f.write(json.dumps(_json_value(header), default=str) + "\n")
                 for row in _rows(log):
-                    f.write(json.dumps(row) + "\n")
+                    f.write(json.dumps(row, default=str) + "\n")
                 if log.summary:
-                    f.write(json.dumps({"summary": log.summary}) + "\n")
+                    f.write(json.dumps({"summary": _json_value(log.summary)}, default=str) + "\n")
+        os.chmod(tmp, _new_file_mode(path))
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        tmp = None
+    except OSError as e:
+        raise OutputError(f"cannot write transforms log {path}: {e.strerror or e}") from None
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
     return path
 
 
-def _report(row: dict) -> FrameReport:
-    rmse = row.get("rmse")
-    return FrameReport(
-        index=int(row["index"]),
-        time=None if row.get("time") in (None, "") else float(row["time"]),
-        n_keypoints=int(row.get("keypoints") or 0),
-        n_matches=int(row.get("matches") or 0),
-        n_inliers=int(row.get("inliers") or 0),
-        rmse=float("nan") if rmse in (None, "") else float(rmse),
-        status=FitStatus(row.get("status", "ok")),
-        reason=row.get("reason") or "",
-        motion=np.asarray(row["motion"], dtype=np.float64).reshape(3, 3),
-        timings_ms=row.get("timings_ms") or {},
-    )
+# ----------------------------------------------------------------- reading
+
+
+def _report(row: dict) -> tuple[FrameReport, dict[str, np.ndarray], float]:
+    kw = {fd.name: _decode(fd, row.get(fd.key)) for fd in _FIELDS}
+    mats = {m: _matrix(row.get(m), m) for m in _PLAN_MATS}
+    z = row.get("zoom")
+    zoom = 1.0 if z is None or z == "" else _need_float(z, "zoom", finite=True)
+    if zoom <= 0:
+        raise _Bad(f"zoom must be positive, got {z!r}")
+    return FrameReport(**kw), mats, zoom
+
+
+def _text(path: Path) -> str:
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise InputError(f"cannot read transforms log {path}: {e.strerror or e}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise InputError(f"{path}, line {line}: not UTF-8 text; not a steadyframe transforms log") from None
+
+
+def _json_object(text: str, what: str) -> dict:
+    try:
+        v = json.loads(text)
+    except RecursionError:
+        raise _Bad(f"{what} is nested too deeply") from None
+    except ValueError as e:
+        raise _Bad(f"{what} is not valid JSON ({e.msg})") from None
+    if not isinstance(v, dict):
+        raise _Bad(f"{what} is not a JSON object")
+    return v
+
+
+def _check_header(path: Path, header: dict) -> None:
+    if header.get("format") != FORMAT:
+        raise InputError(f"{path}, line 1: not a steadyframe transforms log (no \"format\": \"{FORMAT}\" header)")
+    try:
+        version = _need_int(header.get("version", 1), "version", lo=1)
+    except _Bad as e:
+        raise InputError(f"{path}, line 1: {e}") from None
+    if version > FORMAT_VERSION:
+        raise InputError(f"{path} has transforms log version {version}; "
+                         f"this steadyframe reads up to {FORMAT_VERSION}")
+
+
+def _jsonl_records(path: Path, text: str):
+    """(line number, header) first, then (line number, dict) per record."""
+    lines = text.splitlines()
+    first = next((i for i, t in enumerate(lines) if t.strip()), None)
+    if first is None:
+        raise InputError(f"transforms log {path} is empty")
+    try:
+        header = _json_object(lines[first], "the header")
+    except _Bad as e:
+        raise InputError(f"{path}, line {first + 1}: {e}; not a steadyframe transforms log") from None
+    yield first + 1, header
+    for i in range(first + 1, len(lines)):
+        if lines[i].strip():
+            yield i + 1, lines[i]
+
+
+def _csv_records(path: Path, text: str):
+    lines = text.splitlines(keepends=True)
+    if not lines or not lines[0].startswith("# "):
+        raise InputError(f"{path}, line 1: no \"# {{header}}\" line; not a steadyframe transforms log (CSV)")
+    try:
+        header = _json_object(lines[0][2:], "the header")
+    except _Bad as e:
+        raise InputError(f"{path}, line 1: {e}; not a steadyframe transforms log") from None
+    yield 1, header
+    body = []
+    for i, line in enumerate(lines[1:], start=2):
+        if line.startswith("# summary "):
+            yield i, {"summary": line[len("# summary "):]}
+        else:
+            body.append((i, line))
+    if not body:
+        return
+    numbers = [i for i, _ in body]
+    reader = csv.reader(io.StringIO("".join(t for _, t in body), newline=""))
+    try:
+        columns = next(reader)
+    except (StopIteration, csv.Error):
+        return
+    for name in ["index"] + [f"{m}_{k}" for m in _CSV_MATS for k in range(9)]:
+        if name not in columns:
+            raise InputError(f"{path}, line {numbers[0]}: CSV column {name} is missing")
+    while True:
+        start = reader.line_num
+        try:
+            cells = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as e:
+            raise InputError(f"{path}, line {numbers[min(start, len(numbers) - 1)]}: {e}") from None
+        line = numbers[min(start, len(numbers) - 1)]
+        if not cells or not any(c.strip() for c in cells):
+            continue
+        if len(cells) != len(columns):
+            yield line, _Bad(f"{len(cells)} cells, the table has {len(columns)} columns")
+            continue
+        rec: dict[str, Any] = dict(zip(columns, cells))
+        row: dict[str, Any] = {k: v for k, v in rec.items()
+                               if not any(k.startswith(m + "_") for m in _CSV_MATS)}
+        for m in _CSV_MATS:
+            row[m] = [rec.get(f"{m}_{k}") for k in range(9)]
+            if all(x is None for x in row[m]):
+                row[m] = None
+        yield line, row
 
 
 def read_log(path: str | os.PathLike) -> TransformsLog:
-    """Read a log written by :func:`write_log`; InputError if it is not one."""
+    """Read a log written by :func:`write_log` (by extension: ``.csv``, else JSON lines).
+
+    Unknown keys and columns are ignored; missing optional fields take the
+    FrameReport defaults.  Frames must be listed once each, by increasing
+    ``index``, with finite matrices.
+
+    Raises
+    ------
+    InputError
+        One line: the file is missing, unreadable, not a transforms log, of a
+        newer version, has no frames, or (naming the line) one of its lines is
+        malformed.
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"transforms log {path} does not exist")
-    rows: list[dict[str, Any]] = []
+    text = _text(path)
+    records = _csv_records(path, text) if path.suffix.lower() == ".csv" else _jsonl_records(path, text)
+    _, header = next(records)
+    _check_header(path, header)
+    reports: list[FrameReport] = []
+    mats: dict[str, list[np.ndarray]] = {m: [] for m in _PLAN_MATS}
+    zoom: list[float] = []
     summary: dict = {}
-    try:
-        with open(path, newline="") as f:
-            if path.suffix.lower() == ".csv":
-                first = f.readline()
-                if not first.startswith("# "):
-                    raise ValueError("no header line")
-                header = json.loads(first[2:])
-                lines = []
-                for line in f:
-                    if line.startswith("# summary "):
-                        summary = json.loads(line[len("# summary "):])
-                    else:
-                        lines.append(line)
-                for rec in csv.DictReader(lines):
-                    row: dict[str, Any] = {k: rec[k] for k in _CSV_SCALARS}
-                    for m in _MAT:
-                        row[m] = [float(rec[f"{m}_{k}"]) for k in range(9)]
-                    rows.append(row)
-            else:
-                header = json.loads(f.readline())
-                for line in f:
-                    if not line.strip():
-                        continue
-                    rec = json.loads(line)
-                    if "summary" in rec:
-                        summary = rec["summary"]
-                    else:
-                        rows.append(rec)
-    except (ValueError, KeyError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path} is not a steadyframe transforms log ({exc})") from None
-    if header.get("format") != FORMAT:
-        raise InputError(f"{path} is not a steadyframe transforms log")
-    if int(header.get("version", 0)) > FORMAT_VERSION:
-        raise InputError(f"{path} has transforms log version {header['version']}; this steadyframe reads up to {FORMAT_VERSION}")
-    if not rows:
+    for line, rec in records:
+        try:
+            if isinstance(rec, Exception):
+                raise rec
+            if isinstance(rec, str):
+                rec = _json_object(rec, "the line")
+            if "summary" in rec and "index" not in rec:
+                s = rec["summary"]
+                summary = _json_object(s, "the summary") if isinstance(s, str) else s
+                if not isinstance(summary, dict):
+                    raise _Bad("the summary is not a JSON object")
+                continue
+            report, m, z = _report(rec)
+        except _Bad as e:
+            raise InputError(f"{path}, line {line}: {e}") from None
+        except Exception as e:  # anything else a hostile line can raise is still that line's fault
+            raise InputError(f"{path}, line {line}: malformed frame record ({type(e).__name__})") from None
+        if reports and report.index <= reports[-1].index:
+            raise InputError(f"{path}, line {line}: frame index {report.index} does not follow {reports[-1].index}")
+        reports.append(report)
+        for k, v in m.items():
+            mats[k].append(v)
+        zoom.append(z)
+    if not reports:
         raise InputError(f"transforms log {path} has no frames")
-    mats = {m: np.stack([np.asarray(r[m], dtype=np.float64).reshape(3, 3) for r in rows]) for m in _MAT[1:]}
-    zoom = np.array([float(r["zoom"]) if r.get("zoom") not in (None, "") else 1.0 for r in rows])
-    return TransformsLog(header, [_report(r) for r in rows], mats["trajectory"], mats["smoothed"],
-                         mats["correction"], zoom, summary)
+    return TransformsLog(header, reports, *(np.stack(mats[m]) for m in _PLAN_MATS),
+                         np.asarray(zoom, dtype=np.float64), summary)
 
 
 def stack_reports(reports: Sequence[FrameReport]) -> np.ndarray:
