@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from . import _common as C
+from . import _engine
 
 CANDIDATES = [("gaussian", 15), ("gaussian", 20), ("gaussian", 30), ("gaussian", 45), ("gaussian", 60),
               ("kalman", 10), ("kalman", 20), ("kalman-median", 20), ("average", 30), ("median", 30),
@@ -28,10 +29,9 @@ def residual(clip, smoother: str, radius: int) -> float:
     """High-frequency misalignment (px) left when ``smoother`` plans the path from the exact motions."""
     from steadyframe.bench.jitter import path_jitter
     from steadyframe.config import build_config
-    from steadyframe.pipeline import plan_path
 
     size = clip.size
-    plan = plan_path(clip.motions(), size, build_config(smoother=smoother, radius=radius))
+    plan = _engine.plan(clip.motions(), size, build_config(smoother=smoother, radius=radius))
     shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
     return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), size)
 

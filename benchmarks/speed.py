@@ -11,9 +11,9 @@ Prints Markdown tables to stdout (progress goes to stderr):
    I420 planes as ``stabilize`` decodes them),
    analysis prepare / features / fit / fallback (``MotionAnalyzer``'s
    per-frame ``timings_ms``), analysis overhead (analysis wall time not in
-   those), smoothing + planning (``pipeline.plan_path``), warp
-   (``pipeline.warp_picture``) and encode (``steadyframe.io.VideoSink``, h264,
-   the default crf/preset).  The stages run unthreaded here, so their sum is
+   those), smoothing + planning (the path planner), warp (``steadyframe.warp``,
+   planes as ``stabilize`` warps them) and encode (``steadyframe.io.VideoSink``,
+   h264, the default crf/preset).  The stages run unthreaded here, so their sum is
    the serial cost; ``stabilize`` overlaps decode and encode in threads.
 2. End-to-end fps of ``steadyframe.api.stabilize`` (h264 in, h264 out, default
    settings apart from the channel), its ratio to a plain transcode through
@@ -44,6 +44,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from . import _common as C
+from . import _engine
 from . import _peers
 
 CHANNELS = ("klt", "orb", "sift", "akaze")
@@ -62,7 +63,6 @@ def run_stages(src: str, cfg, tmp: Path) -> dict:
     """One pass of every stage, serially; seconds per stage and the frame count."""
     import numpy as np
 
-    from steadyframe import pipeline
     from steadyframe.io import VideoSink, open_source
 
     t = {}
@@ -74,7 +74,7 @@ def run_stages(src: str, cfg, tmp: Path) -> dict:
     n = len(frames)
 
     t0 = time.perf_counter()
-    reports = pipeline.analyze_frames(frames, cfg, size)
+    reports = _engine.analyze(frames, cfg, size)
     analysis = time.perf_counter() - t0
     for k in ("prepare", "features", "fit", "fallback"):
         t[k] = sum(r.timings_ms.get(k, 0.0) for r in reports) / 1e3
@@ -82,16 +82,15 @@ def run_stages(src: str, cfg, tmp: Path) -> dict:
 
     t0 = time.perf_counter()
     motions = np.stack([r.motion for r in reports[1:]])
-    plan = pipeline.plan_path(motions, size, cfg)
+    plan = _engine.plan(motions, size, cfg)
     t["smooth+plan"] = time.perf_counter() - t0
 
     dst = tmp / "stages.mp4"
-    border = pipeline._render_border(cfg.render.border)
     with VideoSink(dst, width=size[0], height=size[1], fps=fps, time_base=tb, codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset) as sink:
         t0 = time.perf_counter()
         last = len(plan.correction) - 1
-        warped = [pipeline.warp_picture(fr, plan.correction[min(i, last)], border, planes=sink.takes_i420)
+        warped = [_engine.warp(fr, plan.correction[min(i, last)], cfg.render.border, planes=sink.takes_i420)
                   for i, fr in enumerate(frames)]
         t["warp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
