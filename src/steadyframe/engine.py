@@ -34,7 +34,7 @@ from .config import Config, build_config
 from .render import BorderPolicy, Renderer, make_border
 from .smoothing import make_smoother
 from .trajectory import clamp_corrections, corrections, from_params, to_params
-from .types import FrameReport, OptionError
+from .types import FrameReport, OptionError, SteadyframeError
 from .warp import zoom_matrix
 
 __all__ = ["PathPlan", "PathStep", "PathFollower", "plan_clip", "Stabilizer", "StabilizedFrame",
@@ -255,7 +255,12 @@ class Stabilizer:
         self._renderer = Renderer(make_border(self.cfg.render.border, (2, 2)))
         from .features import make_channel
 
-        make_channel(self.cfg.channel)
+        try:
+            make_channel(self.cfg.channel)
+        except SteadyframeError:
+            raise
+        except Exception as exc:  # a channel whose libraries or weights fail to load
+            raise OptionError(f"channel {self.cfg.channel.name!r} cannot start: {type(exc).__name__}: {exc}") from None
         self.reset()
 
     def reset(self) -> None:

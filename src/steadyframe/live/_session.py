@@ -13,8 +13,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._threads import BackgroundWriter
 from ..io import VideoSink, check_output_path
+from ..sinks import ThreadedVideo
 from ..types import OptionError, SteadyframeError
 from ._capture import LiveCapture
 from ._stabilizer import LiveStabilizer
@@ -107,50 +107,43 @@ def record_codec(path) -> str:
 
 
 class _Recorder:
-    """Writes stabilized frames to ``path`` (atomically, by VideoSink) in a background thread."""
+    """Writes stabilized frames to ``path`` (atomically) from a background thread.
+
+    The file is opened at the first frame, at that frame's size; later frames
+    of another size (a reconnected camera) are resized to it.
+    """
 
     def __init__(self, path, fps: float):
         self.path = path
         self.codec = record_codec(path)
         check_output_path(path, codec=self.codec)
         self.fps = fps
-        self.sink: VideoSink | None = None
-        self.writer: BackgroundWriter | None = None
+        self.out: ThreadedVideo | None = None
+        self.size: tuple[int, int] | None = None
         self.t0: float | None = None
-        self.frames = 0
+
+    @property
+    def frames(self) -> int:
+        return self.out.submitted if self.out is not None else 0
 
     def write(self, image: np.ndarray, t: float) -> None:
-        if self.sink is None:
+        if self.out is None:
             h, w = image.shape[:2]
-            self.sink = VideoSink(self.path, width=w, height=h, fps=self.fps, time_base=Fraction(1, 1000),
-                                  codec=self.codec, preset="ultrafast", crf=23)
-            self.writer = BackgroundWriter(self._write, depth=4)
-            self.t0 = t
-        if image.shape[:2] != (self.sink.height, self.sink.width):
-            image = cv2.resize(image, (self.sink.width, self.sink.height), interpolation=cv2.INTER_AREA)
-        self.writer.submit((image, int(round((t - self.t0) * 1000))))
-        self.frames += 1
-
-    def _write(self, item) -> None:
-        self.sink.write(item[0], pts=item[1])
+            sink = VideoSink(self.path, width=w, height=h, fps=self.fps, time_base=Fraction(1, 1000),
+                             codec=self.codec, preset="ultrafast", crf=23)
+            self.out = ThreadedVideo([sink], lambda item: sink.write(item[0], pts=item[1]), depth=4)
+            self.size, self.t0 = (w, h), t
+        if (image.shape[1], image.shape[0]) != self.size:
+            image = cv2.resize(image, self.size, interpolation=cv2.INTER_AREA)
+        self.out.submit((image, int(round((t - self.t0) * 1000))))
 
     def close(self) -> None:
-        if self.sink is None:
-            return
-        try:
-            self.writer.close()
-        except BaseException:
-            self.sink.abort()
-            raise
-        self.sink.close()
+        if self.out is not None:
+            self.out.close()
 
     def abort(self) -> None:
-        if self.sink is not None:
-            try:
-                self.writer.close()
-            except BaseException:
-                pass
-            self.sink.abort()
+        if self.out is not None:
+            self.out.abort()
 
 
 class LiveSession:
