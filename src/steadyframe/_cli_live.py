@@ -36,7 +36,13 @@ def add_parsers(sub) -> None:
     p.add_argument("--record", metavar="OUT", help="save the stabilized stream (.mp4/.mkv/.mov h264, .avi mjpeg)")
     p.add_argument("--serve", nargs="?", const="", metavar="HOST:PORT",
                    help="serve the operator page (default address 127.0.0.1:8080)")
-    p.add_argument("--token", help="access token; required to serve on a non-loopback address")
+    tok = p.add_mutually_exclusive_group()
+    tok.add_argument("--token", help="access token for the operator page (default: a random one, printed in the URL)")
+    tok.add_argument("--no-token", action="store_true",
+                     help="serve without an access token (loopback addresses only)")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="a host name the page may be reached by, besides IP addresses, localhost and this "
+                        "machine's name (repeatable)")
     p.add_argument("--queue", type=int, default=2, choices=[1, 2], help="frames allowed to wait (default: %(default)s)")
     p.add_argument("--open-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to wait for the source to open (default: %(default)s)")
@@ -95,8 +101,12 @@ def _cmd_live(args) -> int:
     host = port = None
     if args.serve is not None:
         host, port = parse_serve(args.serve)
-        if not is_loopback(host) and not args.token:
-            raise OptionError(f"refusing to serve on {host} (not a loopback address) without --token TOKEN")
+        if not is_loopback(host) and args.no_token:
+            raise OptionError(f"--no-token is only allowed on a loopback address, not {host}")
+        if args.token is not None:
+            from .live._security import check_token
+
+            check_token(args.token)
     opts = {"channel": args.channel, "smoother": args.smoother, "radius": args.radius, "border": args.border}
     session = LiveSession(
         _source(args.source), preset=args.preset, latency_frames=args.latency_frames, record=args.record,
@@ -106,12 +116,13 @@ def _cmd_live(args) -> int:
         **opts)
     server = None
     if host is not None:  # bind first: a busy port fails before the camera is opened
-        server = LiveServer(session, host, port, token=args.token)
+        token = None if args.no_token else (args.token if args.token is not None else True)
+        server = LiveServer(session, host, port, token=token, allowed_hosts=args.allow_host)
     try:
         session.start()
     except InputError:
         if server is not None:
-            server.httpd.server_close()
+            server.close()
         raise
     stop = threading.Event()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -31,10 +32,12 @@ def test_live_file_with_record_and_json(clip_file, tmp_path, capsys):
     assert doc["latency_frames"] == 2 and out.exists()
 
 
-def test_non_loopback_without_token_is_refused(clip_file, capsys):
-    assert main(["live", "--source", str(clip_file), "--serve", "0.0.0.0:0"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "token" in err and err.startswith("steadyframe: error:")
+def test_no_token_only_on_loopback_and_bad_tokens_refused(clip_file, capsys):
+    for argv in (["--serve", "0.0.0.0:0", "--no-token"], ["--serve", "[::]:0", "--no-token"],
+                 ["--serve", "127.0.0.1:0", "--token", "two words"], ["--serve", "127.0.0.1:0", "--token", ""]):
+        assert main(["live", "--source", str(clip_file), *argv]) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "token" in err and err.startswith("steadyframe: error:"), err
 
 
 @pytest.mark.parametrize("src", ["57", "/dev/video57", "http://127.0.0.1:9/none.mjpg", "/no/such/file.mp4"])
@@ -63,16 +66,20 @@ def test_serve_on_loopback_subprocess(clip_file):
                           "--serve", f"127.0.0.1:{port}", "--quiet"], stderr=subprocess.PIPE, text=True)
     try:
         line = p.stderr.readline()
-        assert f"http://127.0.0.1:{port}/" in line
+        # a random token, printed in the URL even on loopback
+        m = re.search(rf"http://127\.0\.0\.1:{port}/\?token=([A-Za-z0-9_-]{{16,}})\s*$", line)
+        assert m, line
+        token = m.group(1)
+        assert get_json(f"http://127.0.0.1:{port}/api/stats")[0] == 401
         deadline = time.monotonic() + 10
         st = {}
         while time.monotonic() < deadline:
-            st = get_json(f"http://127.0.0.1:{port}/api/stats")[1]
+            st = get_json(f"http://127.0.0.1:{port}/api/stats?token={token}")[1]
             if st["frames_processed"] > 5:
                 break
             time.sleep(0.1)
         assert st["frames_processed"] > 5 and st["running"]
-        assert urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).status == 200
+        assert urllib.request.urlopen(f"http://127.0.0.1:{port}/?token={token}", timeout=5).status == 200
         p.terminate()
         assert p.wait(10) == 0
     finally:

@@ -23,7 +23,7 @@ def _viewer(port: int, path: str, stop: threading.Event, counts: dict, lock: thr
     while not stop.is_set():
         try:
             with socket.create_connection(("127.0.0.1", port), timeout=5) as c:
-                c.sendall(f"GET {path} HTTP/1.1\r\nHost: x\r\n\r\n".encode())
+                c.sendall(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n".encode())
                 got, want = 0, 3 + k % 5
                 buf = b""
                 while got < want and not stop.is_set():
@@ -46,7 +46,7 @@ def _viewer(port: int, path: str, stop: threading.Event, counts: dict, lock: thr
 def test_viewers_connecting_and_leaving_do_not_slow_or_stop_the_pipeline():
     _, frames, _ = shaky(160)
     s = LiveSession(SimulatedCamera(lambda: itertools.cycle(frames), FPS), latency_frames=2).start()
-    srv = LiveServer(s, "127.0.0.1", 0).start()
+    srv = LiveServer(s, "127.0.0.1", 0, token=None).start()
     try:
         time.sleep(0.5)
         base_rate = _rate(s, 1.5)

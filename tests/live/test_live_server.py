@@ -39,8 +39,27 @@ def test_parse_serve_and_loopback():
 def test_non_loopback_needs_a_token():
     _, frames, _ = shaky(160)
     s = LiveSession(SimulatedCamera(frames, FPS))
-    with pytest.raises(OptionError, match="token"):
-        LiveServer(s, "0.0.0.0", 0)
+    for no_token in (None, False):
+        with pytest.raises(OptionError, match="token"):
+            LiveServer(s, "0.0.0.0", 0, token=no_token)  # refused before anything is bound
+    for bad in ("", "has space", "a/b", "x" * 300, "caf\u00e9"):
+        with pytest.raises(OptionError, match="token"):
+            LiveServer(s, "127.0.0.1", 0, token=bad)
+
+
+def test_a_random_token_by_default_printed_in_the_url():
+    _, frames, _ = shaky(160)
+    s = LiveSession(SimulatedCamera(frames, FPS))
+    a, b = LiveServer(s, "127.0.0.1", 0), LiveServer(s, "127.0.0.1", 0)
+    try:
+        assert a.token and b.token and a.token != b.token and len(a.token) >= 16
+        assert a.url == f"http://127.0.0.1:{a.port}/?token={a.token}"
+        c = LiveServer(s, "127.0.0.1", 0, token=None)  # no token: loopback only
+        assert c.token is None and c.url == f"http://127.0.0.1:{c.port}/"
+        c.close()
+    finally:
+        a.close()
+        b.close()
 
 
 def test_token_is_required_on_every_request(served):
@@ -52,7 +71,44 @@ def test_token_is_required_on_every_request(served):
     assert get(base + "/?token=s3cret")[0] == 200
     assert get(base + "/api/stats", headers={"X-Steadyframe-Token": "s3cret"})[0] == 200
     assert get(base + "/api/stats", headers={"Authorization": "Bearer s3cret"})[0] == 200
+    assert get(base + "/api/stats", headers={"Authorization": "Bearer wrong"})[0] == 401
     assert s.stabilizer.channel == "klt"
+
+
+def test_first_load_sets_a_strict_httponly_cookie_that_replaces_the_token(served):
+    s, srv, base = served
+    status, body, hdr = get(base + "/?token=s3cret")
+    cookie = hdr["Set-Cookie"]
+    name, value = cookie.split(";")[0].split("=", 1)
+    assert status == 200 and value == "s3cret" and name == f"steadyframe_token_{srv.port}"
+    attrs = {a.strip().lower() for a in cookie.split(";")[1:]}
+    assert "httponly" in attrs and "samesite=strict" in attrs and "path=/" in attrs
+    jar = {"Cookie": f"{name}={value}"}
+    assert get(base + "/", headers=jar)[0] == 200  # no token in the URL after the first load
+    assert get(base + "/api/stats", headers=jar)[0] == 200
+    assert get(base + "/api/stats", headers={"Cookie": f"{name}=wrong"})[0] == 401
+    assert get(base + "/api/stats", headers={"Cookie": f"steadyframe_token_1=s3cret"})[0] == 401  # other port's
+    assert post_json(base + "/api/settings", {"strength": 7}, headers=jar)[0] == 200
+    assert s.stabilizer.stats()["strength"] == 7
+
+
+def test_host_allowlist_and_origin_check(served):
+    """DNS rebinding (a foreign Host) and cross-origin writes are refused; the page's own requests pass."""
+    s, srv, base = served
+    tok = {"X-Steadyframe-Token": "s3cret"}
+    for host in ("evil.example", "evil.example:%d" % srv.port, "127.0.0.1.evil.example", "", "a b", "x@127.0.0.1"):
+        assert get(base + "/api/stats", headers={**tok, "Host": host})[0] in (400, 403), host
+    for host in (f"127.0.0.1:{srv.port}", f"localhost:{srv.port}", "127.0.0.1"):
+        assert get(base + "/api/stats", headers={**tok, "Host": host})[0] == 200, host
+    own = f"http://127.0.0.1:{srv.port}"
+    for origin in ("http://evil.example", "null", f"http://localhost:{srv.port}", f"https://127.0.0.1:{srv.port}x",
+                   f"{own}/path"):
+        assert post_json(base + "/api/settings", {"strength": 3}, headers={**tok, "Origin": origin})[0] == 403
+    assert post_json(base + "/api/settings", {"strength": 3}, headers={**tok, "Sec-Fetch-Site": "cross-site"})[0] == 403
+    assert s.stabilizer.stats()["strength"] != 3  # none of them changed anything
+    assert post_json(base + "/api/settings", {"strength": 4}, headers={**tok, "Origin": own})[0] == 200
+    assert post_json(base + "/api/settings", {"strength": 5}, headers={**tok, "Sec-Fetch-Site": "same-origin"})[0] == 200
+    assert s.stabilizer.stats()["strength"] == 5
 
 
 def test_page_stats_snapshot_and_settings(served):
@@ -79,6 +135,8 @@ def test_page_stats_snapshot_and_settings(served):
     assert post_json(base + "/api/settings?token=s3cret", {"channel": "nope"})[0] == 400
     assert post_json(base + "/api/settings?token=s3cret", {"strength": "x"})[0] == 400
     assert post_json(base + "/api/settings?token=s3cret", {"zoom": 2})[0] == 400
+    assert post_json(base + "/api/settings?token=s3cret", {"strength": 1e300})[0] == 400
+    assert post_json(base + "/api/settings?token=s3cret", {"strength": True})[0] == 400
     assert get(base + "/nothing?token=s3cret")[0] == 404
     assert s.stabilizer.channel == "orb"
 
@@ -94,3 +152,38 @@ def test_mjpeg_stream_sends_jpeg_parts(served):
             data += r.read1(65536)
     assert data.startswith(b"--steadyframe-frame")
     assert get_json(base + "/api/stats?token=s3cret")[1]["streams"]["stabilized"]["requests"] >= 1
+
+
+def test_a_channel_whose_libraries_are_missing_is_a_4xx_and_the_session_goes_on(served):
+    from steadyframe.live._channels import channel_availability
+
+    missing = [n for n, why in channel_availability().items() if why is not None]
+    if not missing:
+        pytest.skip("every channel's libraries are installed here")
+    s, srv, base = served
+    tok = {"X-Steadyframe-Token": "s3cret"}
+    status, page, _ = get(base + "/", headers=tok)
+    for name in missing:  # the page shows it, disabled
+        assert f'id="btn-{name}" disabled'.encode() in page
+        status, doc = post_json(base + "/api/settings", {"channel": name}, headers=tok)
+        assert status == 400 and doc["error"], doc
+    n = s.frames_processed
+    deadline = time.monotonic() + 10
+    while s.frames_processed < n + 10 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    st = get_json(base + "/api/stats", headers=tok)[1]
+    assert st["running"] and st["error"] is None and st["frames_processed"] >= n + 10
+    assert st["channel"] == "klt"
+
+
+def test_page_buttons_come_from_the_channel_registry(served):
+    from steadyframe.features import CHANNELS
+
+    s, srv, base = served
+    page = get(base + "/?token=s3cret")[1].decode()
+    for name in CHANNELS.names():
+        assert f'data-channel="{name}"' in page
+    doc = get_json(base + "/api/channels?token=s3cret")[1]
+    assert [c["name"] for c in doc["channels"]] == CHANNELS.names()
+    assert all(c["available"] for c in doc["channels"] if c["name"] in ("klt", "orb"))
+    assert doc["current"] == "klt"

@@ -1,6 +1,29 @@
 """The operator page served at ``/`` (one self-contained HTML document)."""
 
-PAGE = r"""<!doctype html>
+from __future__ import annotations
+
+import html
+
+__all__ = ["render_page"]
+
+
+def render_page(channels: dict[str, str | None]) -> str:
+    """The page with one button per channel (``name -> None`` if available, else why not).
+
+    Unavailable channels get a disabled button whose tooltip says what is missing.
+    """
+    buttons = []
+    for name, missing in channels.items():
+        n = html.escape(name, quote=True)
+        if missing is None:
+            buttons.append(f'<button data-channel="{n}" id="btn-{n}">{n.upper()}</button>')
+        else:
+            buttons.append(f'<button data-channel="{n}" id="btn-{n}" disabled class="missing" '
+                           f'title="{html.escape(missing, quote=True)}">{n.upper()}</button>')
+    return _PAGE.replace("{{CHANNEL_BUTTONS}}", "".join(buttons))
+
+
+_PAGE = r"""<!doctype html>
 <html lang="en">
 <head>
 <meta charset="utf-8">
@@ -46,6 +69,7 @@ PAGE = r"""<!doctype html>
                 padding:6px 14px; font:inherit; cursor:pointer; }
   .seg button:last-child { border-right:0; }
   .seg button.active { background:var(--accent); color:#04202e; font-weight:600; }
+  .seg button.missing { color:var(--dim); cursor:not-allowed; text-decoration:line-through; }
   input[type=range] { width:180px; vertical-align:middle; accent-color:var(--accent); }
   #strengthValue { display:inline-block; width:2.4em; text-align:right; font-variant-numeric:tabular-nums; }
   .apply { margin-left:10px; background:#23323b; color:var(--text); border:1px solid var(--line); border-radius:6px;
@@ -82,7 +106,7 @@ PAGE = r"""<!doctype html>
   </section>
   <section class="controls">
     <div><span class="label">Channel</span><span class="seg" id="channels">
-      <button data-channel="klt" id="btn-klt">KLT</button><button data-channel="orb" id="btn-orb">ORB</button><button data-channel="sift" id="btn-sift">SIFT</button><button data-channel="akaze" id="btn-akaze">AKAZE</button>
+      {{CHANNEL_BUTTONS}}
     </span></div>
     <div><span class="label">Smoothing strength</span>
       <input type="range" id="strengthRange" min="0" max="60" step="1" value="10">
@@ -94,19 +118,21 @@ PAGE = r"""<!doctype html>
 <script>
 (function () {
   "use strict";
+  // The token (if the page was opened with ?token=...) is now in an HttpOnly cookie: take it out of
+  // the address bar so that it is not bookmarked or shared; every request below carries the cookie.
   var params = new URLSearchParams(location.search);
-  var token = params.get("token") || "";
-  function url(path) {
-    return token ? path + (path.indexOf("?") < 0 ? "?" : "&") + "token=" + encodeURIComponent(token) : path;
+  if (params.has("token")) {
+    var rest = new URLSearchParams(location.search); rest.delete("token");
+    history.replaceState(null, "", location.pathname + (rest.toString() ? "?" + rest.toString() : ""));
   }
   function $(id) { return document.getElementById(id); }
   function msg(text, err) { var m = $("msg"); m.textContent = text; m.className = err ? "err" : ""; }
 
   function post(body) {
-    return fetch(url("/api/settings"), {method: "POST", headers: {"Content-Type": "application/json"},
-                                        body: JSON.stringify(body)})
+    return fetch("/api/settings", {method: "POST", headers: {"Content-Type": "application/json"},
+                                   body: JSON.stringify(body), credentials: "same-origin"})
       .then(function (r) { return r.json().then(function (j) { if (!r.ok) throw new Error(j.error || r.status); return j; }); })
-      .then(function (j) { msg("now " + j.channel + ", strength " + j.strength); poll(); return j; })
+      .then(function (j) { msg("now " + j.channel + ", strength " + j.strength); return j; })
       .catch(function (e) { msg(String(e.message || e), true); });
   }
   window.setChannel = function (name) { return post({channel: name}); };
@@ -142,17 +168,17 @@ PAGE = r"""<!doctype html>
     buttons.forEach(function (b) { b.classList.toggle("active", b.dataset.channel === s.channel); });
     if (!touched) { $("strengthRange").value = s.strength; $("strengthValue").textContent = s.strength; }
   }
-  function poll() {
-    return fetch(url("/api/stats"), {cache: "no-store"}).then(function (r) { return r.json(); }).then(show)
-      .catch(function () { var st = $("state"); st.textContent = "offline"; st.className = "pill offline"; });
+  function offline() { var st = $("state"); st.textContent = "offline"; st.className = "pill offline"; }
+  // live figures arrive over a WebSocket (pushed every 500 ms); reconnect with a growing pause
+  var wait = 500;
+  function connect() {
+    var ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
+    ws.onmessage = function (ev) { wait = 500; try { show(JSON.parse(ev.data)); } catch (e) { /* ignore */ } };
+    ws.onclose = function () { offline(); setTimeout(connect, wait); wait = Math.min(wait * 2, 8000); };
   }
-  function startStreams() {
-    $("raw").src = url("/stream/raw.mjpg");
-    $("stab").src = url("/stream/stabilized.mjpg");
-  }
-  startStreams();
-  poll();
-  setInterval(poll, 500);
+  $("raw").src = "/stream/raw.mjpg";
+  $("stab").src = "/stream/stabilized.mjpg";
+  connect();
   // test hooks: ?autoswitch=orb presses that channel's button, ?autostrength=N applies a strength
   if (params.get("autoswitch")) {
     setTimeout(function () { var b = $("btn-" + params.get("autoswitch")); if (b) b.click(); }, 300);
