@@ -270,7 +270,11 @@ def main(argv=None) -> int:
     p.add_argument("--skip-e2e", action="store_true", help="skip the end-to-end runs")
     p.add_argument("--json", default="", help="also write the raw results here")
     args = p.parse_args(argv)
-    import torch
+    try:
+        import torch
+    except ImportError:
+        print("the superpoint benchmark needs PyTorch: .venv/bin/pip install -e '.[deep]'", file=sys.stderr)
+        return 2
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
