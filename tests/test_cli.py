@@ -136,7 +136,7 @@ def test_failed_run_never_clobbers_existing_output(tmp_path):
 
 def test_interrupted_render_keeps_existing_output(shaky_clip, tmp_path, monkeypatch):
     """An exception in the middle of writing leaves the old file and no temporary."""
-    import steadyframe.pipeline as pl
+    import steadyframe.render as pl
     from steadyframe.api import stabilize
 
     out = tmp_path / "o.mp4"

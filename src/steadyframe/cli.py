@@ -1,15 +1,21 @@
 """The ``steadyframe`` command line: a thin layer over :mod:`steadyframe.api`.
 
-Every failure the user can cause prints one line, ``steadyframe: error: ...``,
-and exits with status 2 (bad options) or 1 (bad input, unwritable output).
+Every failure prints one line, ``steadyframe: error: ...``, and exits with
+status 2 (bad options), 1 (bad input, unwritable output, an internal error) or
+128 + the signal number (SIGINT, SIGTERM, SIGHUP: temporary files are removed
+first); see :func:`main`.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
+import signal
 import sys
+import threading
 from typing import Sequence
 
 from .types import OptionError, SteadyframeError
@@ -25,51 +31,17 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _choices():
-    from .features import CHANNELS
-    from .motion import ESTIMATORS
-    from .smoothing import SMOOTHERS
-    from .config import PRESETS
+    """Registered channels, estimators, smoothers and the preset names."""
+    from .config import PRESETS, option_choices
 
-    return CHANNELS.names(), ESTIMATORS.names(), SMOOTHERS.names(), list(PRESETS)
+    return option_choices("channel"), option_choices("estimator"), option_choices("smoother"), list(PRESETS)
 
 
 def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
-    channels, estimators, smoothers, presets = _choices()
-    g = p.add_argument_group("pipeline")
-    g.add_argument("--preset", default="default", choices=presets, help="named settings (default: %(default)s)")
-    g.add_argument("--channel", choices=channels, help="feature channel (default: klt)")
-    g.add_argument("--model", choices=["translation", "rigid", "similarity", "affine", "homography"],
-                   help="motion model (default: similarity)")
-    g.add_argument("--estimator", choices=estimators, help="robust estimator (default: ransac)")
-    g.add_argument("--smoother", choices=smoothers, help="path smoother (default: gaussian)")
-    g.add_argument("--strength", "--radius", dest="radius", type=int, metavar="FRAMES",
-                   help="smoothing radius in frames (default: 30)")
-    g.add_argument("--lookahead", type=int, metavar="FRAMES",
-                   help="smooth causally with this many future frames (default: whole clip)")
-    g.add_argument("--border", choices=["black", "replicate", "reflect", "crop", "adaptive"],
-                   help="border policy (default: black)")
-    g.add_argument("--max-zoom", type=float, help="largest crop zoom (default: 1.5)")
-    g.add_argument("--scale", type=float, help="analysis scale in (0, 1] (default: from --analysis-width)")
-    g.add_argument("--analysis-width", type=int, metavar="PX",
-                   help="longer side of the analysis frame (default: 480)")
-    g.add_argument("--ratio", type=float, help="Lowe ratio for descriptor matching (default: 0.8)")
-    g.add_argument("--matcher", choices=["bf", "flann"], help="descriptor matcher (default: bf)")
-    g.add_argument("--top-n", type=int, help="keep the N best matches (default: all)")
-    g.add_argument("--reject-moving", type=float, metavar="PX",
-                   help="drop matches departing from the dominant motion by more than PX")
-    g.add_argument("--threshold", type=float, metavar="PX", help="RANSAC inlier threshold (default: 2)")
-    g.add_argument("--codec", choices=["h264", "ffv1", "mjpeg", "hevc"], help="output codec (default: h264)")
-    g.add_argument("--crf", type=int, help="h264/hevc quality, 0-51 (default: 20)")
-    g.add_argument("--no-audio", dest="keep_audio", action="store_false", default=None,
-                   help="drop the audio stream")
-    d = p.add_argument_group("learned channels (superpoint, aliked)")
-    d.add_argument("--weights", metavar="FILE", help="superpoint weights (default: the shipped ones); "
-                   "aliked: the model name (aliked-n16, aliked-t16)")
-    d.add_argument("--hybrid-interval", type=int, metavar="N",
-                   help="superpoint: run the network every N frames, track with KLT in between")
-    d.add_argument("--deep-width", type=int, metavar="PX", help="network input width (default: the analysis width)")
-    d.add_argument("--deep-runtime", choices=["torch", "onnx"], help="superpoint: PyTorch or onnxruntime")
-    o = p.add_argument_group("outputs")
+    from ._cli_options import add_pipeline_options
+
+    groups = add_pipeline_options(p)
+    o = groups.get("outputs") or p.add_argument_group("outputs")
     o.add_argument("--transforms", metavar="FILE", help="write the transforms log (.jsonl or .csv)")
     o.add_argument("--from-transforms", metavar="FILE", help="re-render from a transforms log, skipping analysis")
     o.add_argument("--panels", metavar="FILE", help="write a four-panel comparison video")
@@ -77,10 +49,6 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
     o.add_argument("--json", action="store_true", help="print the summary as one JSON document")
     o.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
 
-
-_OPTION_KEYS = ("channel", "model", "estimator", "smoother", "radius", "lookahead", "border", "max_zoom",
-                "scale", "analysis_width", "ratio", "matcher", "top_n", "reject_moving", "threshold", "codec", "crf", "keep_audio",
-                "weights", "hybrid_interval", "deep_width", "deep_runtime")
 
 
 def _progress_bar(quiet: bool):
@@ -113,19 +81,35 @@ def _force_progress() -> bool:
 
 
 def _print_summary(s: dict) -> None:
-    counts = ", ".join(f"{k} {v}" for k, v in s.get("status_counts", {}).items())
-    lines = [
-        f"stabilized {s['frames']} frames -> {s['output']} ({s['frames_out']} written)",
-        f"  speed        {s['fps']} fps ({s['seconds']} s), channel {s['channel']}",
-        f"  features     {s['mean_keypoints']} keypoints, {s['mean_inliers']} inliers per frame (mean)",
-        f"  fallbacks    {s['fell_back']} frames ({counts})",
-        f"  motion       {s['motion_intensity']} intensity, {s['mean_displacement_px']} px mean inter-frame shift",
-        f"  shake        roughness {s['roughness_in_px']} -> {s['roughness_out_px']} px/frame^2 "
-        f"(RMS second difference of the camera path), mean correction {s['mean_correction_px']} px",
-    ]
-    if s.get("max_zoom", 1.0) > 1.0:
+    """The run summary as a few aligned lines; a line whose values the summary
+    lacks is left out (the summary is the API's; this only shows it)."""
+    def has(*keys):
+        return all(s.get(k) is not None for k in keys)
+
+    lines = [f"stabilized {s.get('frames', '?')} frames -> {s.get('output', '?')} "
+             f"({s.get('frames_out', '?')} written)"]
+    if has("fps", "seconds"):
+        channel = s.get("channel", "")
+        mix = s.get("channels") or {}
+        if len(mix) > 1:
+            channel += " (" + ", ".join(f"{k} {v}" for k, v in mix.items()) + ")"
+        lines.append(f"  speed        {s['fps']} fps ({s['seconds']} s), channel {channel}")
+    if has("mean_keypoints", "mean_inliers"):
+        lines.append(f"  features     {s['mean_keypoints']} keypoints, {s['mean_inliers']} inliers per frame (mean)")
+    if has("fell_back"):
+        counts = ", ".join(f"{k} {v}" for k, v in (s.get("status_counts") or {}).items())
+        lines.append(f"  fallbacks    {s['fell_back']} frames ({counts})")
+    if has("motion_intensity", "mean_displacement_px"):
+        lines.append(f"  motion       {s['motion_intensity']} intensity, {s['mean_displacement_px']} px mean "
+                     f"inter-frame shift")
+    out = s.get("path_roughness_out_px", s.get("roughness_out_px"))
+    if has("roughness_in_px") and out is not None:
+        tail = f", mean correction {s['mean_correction_px']} px" if has("mean_correction_px") else ""
+        lines.append(f"  shake        roughness {s['roughness_in_px']} -> {out} px/frame^2 "
+                     f"(RMS second difference of the camera path){tail}")
+    if (s.get("max_zoom") or 1.0) > 1.0:
         lines.append(f"  crop zoom    up to {s['max_zoom']}x")
-    for kind, path in s.get("outputs", {}).items():
+    for kind, path in (s.get("outputs") or {}).items():
         if kind != "video":
             lines.append(f"  {kind:<12} {path}")
     if s.get("decode_errors"):
@@ -136,7 +120,9 @@ def _print_summary(s: dict) -> None:
 def _cmd_stabilize(args) -> int:
     from .api import stabilize
 
-    opts = {k: getattr(args, k) for k in _OPTION_KEYS}
+    from ._cli_options import pipeline_options
+
+    opts = pipeline_options(args)
     progress, close = _progress_bar(args.quiet or args.json)
     try:
         res = stabilize(args.input, args.output, preset=args.preset, transforms=args.transforms,
@@ -185,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="steadyframe", description="Video stabilization for shaky robot, drone and handheld footage.")
     parser.add_argument("--version", action="version", version=f"steadyframe {__version__}")
     parser.add_argument("--verbose", "-v", action="store_true", help="log diagnostics to stderr")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected internal error (also: STEADYFRAME_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -209,23 +197,138 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="steadyframe: %(levelname)s: %(message)s")
+class _Signalled(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP arrived: unwinds like Ctrl-C, so every
+    ``with`` block and ``finally`` cleans up (temporary files are removed)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def _stop_signals_interrupt():
+    """While inside, SIGINT/SIGTERM/SIGHUP raise :class:`_Signalled` in the main
+    thread (outside it, or where signals cannot be set, nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _Signalled(signum)
+
+    old = {}
+    for sig in _STOP_SIGNALS:
+        try:
+            if sig != signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN:
+                continue  # e.g. started under nohup: keep ignoring SIGHUP
+            old[sig] = signal.signal(sig, handler)
+        except (OSError, ValueError):
+            pass
     try:
-        return int(args.func(args) or 0)
-    except OptionError as exc:
-        print(f"steadyframe: error: {exc}", file=sys.stderr)
-        return 2
-    except SteadyframeError as exc:
-        print(f"steadyframe: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("steadyframe: interrupted", file=sys.stderr)
-        return 130
+        yield
+    finally:
+        for sig, h in old.items():
+            try:
+                signal.signal(sig, h)
+            except (OSError, ValueError):
+                pass
+
+
+def _stdout_is_broken() -> bool:
+    """Whether stdout is a pipe (or socket) whose reader has gone."""
+    try:
+        fd = sys.stdout.fileno()
+    except (OSError, ValueError, AttributeError):
+        return False
+    try:
+        import select
+
+        p = select.poll()
+        p.register(fd, select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in p.poll(0))
+    except (OSError, ValueError, AttributeError):  # no poll() here: try a flush
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            return True
+        except (OSError, ValueError):
+            pass
+        return False
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush stays quiet."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _debug_wanted(args) -> bool:
+    return bool(getattr(args, "debug", False)) or os.environ.get("STEADYFRAME_DEBUG", "") not in ("", "0")
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    Every failure ends with one line on stderr, ``steadyframe: error: ...``:
+    status 2 for bad options, 1 for bad input or an unwritable output (and
+    for an unexpected internal error, whose traceback ``--debug`` or
+    ``STEADYFRAME_DEBUG=1`` shows), 128 + the signal number when SIGINT,
+    SIGTERM or SIGHUP stopped the run (after removing its temporary files).
+    A closed stdout (``steadyframe ... --json | head``) ends quietly with 141.
+    """
+    args = None
+    with _stop_signals_interrupt():
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                                format="steadyframe: %(levelname)s: %(message)s")
+            return int(args.func(args) or 0)
+        except OptionError as exc:
+            _error(exc)
+            return 2
+        except SteadyframeError as exc:
+            _error(exc)
+            return 1
+        except KeyboardInterrupt as exc:
+            signum = exc.signum if isinstance(exc, _Signalled) else signal.SIGINT
+            name = signal.Signals(signum).name if signum != signal.SIGINT else "Ctrl-C"
+            _error(f"interrupted ({name}); unfinished outputs were not written")
+            return 128 + int(signum)
+        except BrokenPipeError:
+            if _stdout_is_broken():
+                _silence_stdout()
+                return 141
+            if _debug_wanted(args):
+                raise
+            _error("internal error: BrokenPipeError: a pipe closed early (--debug shows where)")
+            return 1
+        except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+            if _debug_wanted(args):
+                raise
+            detail = _one_line(exc)
+            _error(f"internal error: {type(exc).__name__}{': ' + detail if detail else ''} "
+                   f"(run with --debug or STEADYFRAME_DEBUG=1 for the traceback)")
+            return 1
+
+
+def _error(message: object) -> None:
+    try:
+        print(f"steadyframe: error: {_one_line(message)}", file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -25,6 +25,10 @@ __all__ = [
     "build_config",
     "with_options",
     "flat_options",
+    "OPTIONS",
+    "Option",
+    "option_choices",
+    "option_default",
 ]
 
 
@@ -259,9 +263,10 @@ class SmoothConfig:
 class RenderConfig:
     """Compensation and output encoding.
 
-    border : {"black", "replicate", "reflect", "crop", "adaptive"}
-        ``crop``: one fixed zoom so that no border ever shows; ``adaptive``: a
-        smoothly varying zoom.
+    border : str
+        A border policy registered in :data:`steadyframe.render.BORDERS`:
+        ``black``, ``replicate``, ``reflect``, ``crop`` (one zoom, no border
+        ever), ``adaptive`` (a zoom that follows the path) ...
     max_zoom : float
         Upper bound of the crop zoom (1.0 = none).
     codec : {"h264", "ffv1", "mjpeg", "hevc"}
@@ -275,7 +280,9 @@ class RenderConfig:
     keep_audio: bool = True
 
     def __post_init__(self):
-        _one_of(self.border, {"black", "replicate", "reflect", "crop", "adaptive"}, "border policy")
+        from .render import BORDERS  # the registry knows the policies
+
+        BORDERS.get(self.border)
         _check(1.0 <= self.max_zoom <= 4.0, f"max zoom must be in [1, 4], got {self.max_zoom}")
         _one_of(self.codec, {"h264", "ffv1", "mjpeg", "hevc"}, "codec")
         _check(0 <= self.crf <= 51, f"crf must be 0..51, got {self.crf}")
@@ -352,41 +359,109 @@ PRESETS: dict[str, Config] = {
     ),
 }
 
-# flat option name -> (section, field)
-_FLAT = {
-    "scale": ("analysis", "scale"),
-    "analysis_width": ("analysis", "target_width"),
-    "denoise": ("analysis", "denoise"),
-    "clahe": ("analysis", "clahe"),
-    "channel": ("channel", "name"),
-    "max_keypoints": ("channel", "max_keypoints"),
-    "spread": ("channel", "spread"),
-    "matcher": ("channel", "matcher"),
-    "ratio": ("channel", "ratio"),
-    "mutual": ("channel", "mutual"),
-    "top_n": ("channel", "top_n"),
-    "weights": ("channel", "weights"),
-    "hybrid_interval": ("channel", "hybrid_interval"),
-    "deep_width": ("channel", "deep_width"),
-    "deep_runtime": ("channel", "deep_runtime"),
-    "model": ("fit", "model"),
-    "estimator": ("fit", "estimator"),
-    "threshold": ("fit", "threshold"),
-    "min_inliers": ("fit", "min_inliers"),
-    "reject_moving": ("fit", "reject_moving"),
-    "fallback": ("fit", "fallback"),
-    "seed": ("fit", "seed"),
-    "smoother": ("smooth", "method"),
-    "radius": ("smooth", "radius"),
-    "strength": ("smooth", "radius"),
-    "lookahead": ("smooth", "lookahead"),
-    "border": ("render", "border"),
-    "max_zoom": ("render", "max_zoom"),
-    "codec": ("render", "codec"),
-    "crf": ("render", "crf"),
-    "encoder_preset": ("render", "preset"),
-    "keep_audio": ("render", "keep_audio"),
+# --- flat options ---------------------------------------------------------------
+# One table names every flat setting: where it lives in Config, what it means,
+# which registry its choices come from.  build_config, the command line (flags,
+# help and the defaults it shows) and LiveStabilizer.reconfigure all read it.
+
+
+@dataclass(frozen=True)
+class Option:
+    """One flat setting.
+
+    ``choices`` names the registry its values come from (``channel``,
+    ``smoother``, ``estimator``, ``border``, ``model``) or lists them; ``flag``
+    is its command-line spelling (default ``--name-with-dashes``; empty: not
+    on the command line); ``group`` the help section it appears in.
+    """
+
+    section: str
+    field: str
+    help: str
+    choices: str | tuple[str, ...] | None = None
+    metavar: str | None = None
+    flag: str | None = None
+    group: str = "pipeline"
+    shown_default: str | None = None
+
+
+_LEARNED = "learned channels (superpoint, aliked)"
+_KEYPOINTS = "keypoint refinements (descriptor channels)"
+
+OPTIONS: dict[str, Option] = {
+    "channel": Option("channel", "name", "feature channel", "channel"),
+    "model": Option("fit", "model", "motion model", "model"),
+    "estimator": Option("fit", "estimator", "robust estimator", "estimator"),
+    "smoother": Option("smooth", "method", "path smoother", "smoother"),
+    "radius": Option("smooth", "radius", "smoothing strength in frames", metavar="FRAMES",
+                     flag="--strength/--radius"),
+    "strength": Option("smooth", "radius", "smoothing strength in frames", flag=""),
+    "lookahead": Option("smooth", "lookahead", "follow the path with this many future frames, in one pass",
+                        metavar="FRAMES", shown_default="the whole clip"),
+    "border": Option("render", "border", "border policy", "border"),
+    "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
+    "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
+    "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),
+    "denoise": Option("analysis", "denoise", "denoising of the analysis frame",
+                      ("none", "gaussian", "median", "bilateral")),
+    "clahe": Option("analysis", "clahe", "contrast-limited histogram equalization before detection (low light)"),
+    "max_keypoints": Option("channel", "max_keypoints", "keypoints kept per frame", metavar="N"),
+    "spread": Option("channel", "spread", "how keypoints are spread over the frame", ("grid", "anms", "none")),
+    "matcher": Option("channel", "matcher", "descriptor matcher", ("bf", "flann")),
+    "ratio": Option("channel", "ratio", "Lowe ratio for descriptor matching (0 = off)"),
+    "mutual": Option("channel", "mutual", "keep only mutual nearest-neighbour matches"),
+    "top_n": Option("channel", "top_n", "keep the N best matches (0 = all)", metavar="N"),
+    "keypoint_border": Option("channel", "border", "drop keypoints closer than PX to the frame edge",
+                              metavar="PX", group=_KEYPOINTS),
+    "top_k": Option("channel", "top_k", "keep the K strongest keypoints before spreading (0 = off)",
+                    metavar="K", group=_KEYPOINTS),
+    "nms": Option("channel", "nms", "non-maximum suppression of detector candidates",
+                  ("none", "fixed", "adaptive"), group=_KEYPOINTS),
+    "nms_radius": Option("channel", "nms_radius", "base NMS radius", metavar="PX", group=_KEYPOINTS),
+    "nms_threshold": Option("channel", "nms_threshold", "adaptive NMS score threshold, fraction of the median",
+                            group=_KEYPOINTS),
+    "weights": Option("channel", "weights", "superpoint weights file (empty: the shipped ones); "
+                      "aliked: the model name (aliked-n16, aliked-t16)", metavar="FILE", group=_LEARNED),
+    "hybrid_interval": Option("channel", "hybrid_interval", "superpoint: run the network every N frames, "
+                              "track with KLT in between (0 = every frame)", metavar="N", group=_LEARNED),
+    "deep_width": Option("channel", "deep_width", "network input width (0 = the analysis width)",
+                         metavar="PX", group=_LEARNED),
+    "deep_threshold": Option("channel", "deep_threshold", "superpoint detection threshold (0 = from the weights)",
+                             group=_LEARNED),
+    "deep_runtime": Option("channel", "deep_runtime", "superpoint: onnxruntime or PyTorch", ("onnx", "torch"),
+                           group=_LEARNED),
+    "threshold": Option("fit", "threshold", "inlier threshold", metavar="PX"),
+    "min_inliers": Option("fit", "min_inliers", "fewer inliers than this is a failed fit", metavar="N"),
+    "reject_moving": Option("fit", "reject_moving", "drop matches departing from the background motion by more "
+                            "than PX (0 = off)", metavar="PX"),
+    "fallback": Option("fit", "fallback", "first fallback when features fail", ("direct", "predict", "identity")),
+    "seed": Option("fit", "seed", "random seed of the robust fit", flag=""),
+    "codec": Option("render", "codec", "output codec", ("h264", "ffv1", "mjpeg", "hevc"), group="outputs"),
+    "crf": Option("render", "crf", "h264/hevc quality, 0-51", group="outputs"),
+    "encoder_preset": Option("render", "preset", "encoder speed preset", flag=""),
+    "keep_audio": Option("render", "keep_audio", "keep the audio stream", flag="--no-audio", group="outputs"),
 }
+
+_FLAT = {name: (o.section, o.field) for name, o in OPTIONS.items()}
+
+
+def option_choices(name: str) -> list[str] | None:
+    """The values flat option ``name`` accepts, when it has a fixed set (from its registry)."""
+    ch = OPTIONS[name].choices
+    if ch is None or isinstance(ch, tuple):
+        return list(ch) if ch else None
+    import importlib
+
+    module, attr = {"channel": ("features", "CHANNELS"), "smoother": ("smoothing", "SMOOTHERS"),
+                    "estimator": ("motion", "ESTIMATORS"), "model": ("motion", "MODELS"),
+                    "border": ("render", "BORDERS")}[ch]
+    return getattr(importlib.import_module(f"steadyframe.{module}"), attr).names()
+
+
+def option_default(name: str, preset: str = "default"):
+    """The value flat option ``name`` has in ``preset``."""
+    o = OPTIONS[name]
+    return getattr(getattr(PRESETS[preset], o.section), o.field)
 
 
 def flat_options() -> list[str]:
