@@ -69,7 +69,8 @@ def _cmd_accuracy(args) -> int:
         images = A.default_images(size, tfs)
     res = A.run_accuracy(images, channels, runs=args.runs, seed=args.seed, design=args.design,
                          estimator=args.estimator, matcher=args.matcher, ratio=args.ratio,
-                         noise=args.noise, size=size, progress=_progress(args.quiet or args.json))
+                         noise=args.noise, size=size, progress=_progress(args.quiet or args.json),
+                         protocol=args.protocol)
     if args.plot:
         res["plots"] = A.write_plots(res, args.plot)
     if args.json:
@@ -111,6 +112,7 @@ def add_parsers(sub) -> None:
     from .features import CHANNELS
     from .motion import ESTIMATORS
     from .bench.ablation import ABLATION_ROWS, DEFAULT_CLIPS
+    from .bench.accuracy import PROTOCOLS
 
     b = sub.add_parser("bench", help="ground-truth benchmarks (seed protocols)")
     bsub = b.add_subparsers(dest="bench_command", metavar="BENCH", parser_class=type(b))
@@ -127,6 +129,10 @@ def add_parsers(sub) -> None:
     a.add_argument("--ratio", type=float, default=0.7, help="Lowe ratio (default: %(default)s, seed 001)")
     a.add_argument("--design", default="paired", choices=["paired", "separate"],
                    help="paired: (Tx, Ty) together as in seed 001's tables; separate: Tx, Ty alone (default: %(default)s)")
+    a.add_argument("--protocol", default="improved", choices=list(PROTOCOLS),
+                   help="improved: all matches, Lucas-Kanade refined, wrong fits counted as failures; published: "
+                        "the comparative study as published (best 100 matches, no refinement, wrong fits in the "
+                        "means) (default: %(default)s)")
     a.add_argument("--noise", type=float, default=0.0, help="sensor noise sigma added per run (default: 0)")
     a.add_argument("--size", default="640x480", help="image size WxH (default: %(default)s)")
     a.add_argument("--images", metavar="DIR", help="run on the photographs in DIR instead of the built-in set")

@@ -5,7 +5,10 @@
 previous frame to this one (full-frame pixels).  When the channel or the fit
 fails it falls back, in order, to direct alignment (ECC seeded by phase
 correlation), to a motion predicted from recent frames, then to identity, and
-records which in ``report.status`` and why in ``report.reason``.
+records which in ``report.status`` and why in ``report.reason``.  Each report
+names the channel that gave its motion (``report.channel``) and is handed back
+to the channel's ``feedback`` hook when it has one (the ``auto`` channel learns
+from it).
 """
 
 from __future__ import annotations
@@ -129,10 +132,12 @@ class MotionAnalyzer:
         corr = self.channel.step(gray)
         t2 = time.perf_counter()
         rep = FrameReport(index=index, time=time_s, n_keypoints=int(corr.n_keypoints))
+        rep.channel = getattr(self.channel, "last_used", "") or self.channel.name
         if self._prev_gray is None:
             rep.status = FitStatus.FIRST
             self._prev_gray = gray
             rep.timings_ms = {"prepare": (t1 - t0) * 1e3, "features": (t2 - t1) * 1e3, "fit": 0.0}
+            self._feedback(rep)
             return rep
         rep.n_matches = len(corr)
         full = corr.scaled(1.0 / self.scale)
@@ -156,7 +161,14 @@ class MotionAnalyzer:
             "fallback": (t4 - t3) * 1e3,
         }
         self._prev_gray = gray
+        self._feedback(rep)
         return rep
+
+    def _feedback(self, rep: FrameReport) -> None:
+        """Hand the finished report to a channel that learns from fits (``channel.feedback(rep)``)."""
+        fb = getattr(self.channel, "feedback", None)
+        if fb is not None:
+            fb(rep)
 
     def _accept(self, rep: FrameReport, fit: MotionFit) -> None:
         rep.motion = np.asarray(fit.matrix, dtype=np.float64)
@@ -173,6 +185,7 @@ class MotionAnalyzer:
                 full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
                 if _plausible(full, self.size, self.cfg.fit.max_shift):
                     rep.status = FitStatus.DIRECT
+                    rep.channel = "direct"
                     rep.motion = full
                     rep.rmse = float(fit.rmse) / self.scale if np.isfinite(fit.rmse) else float("nan")
                     self._recent.append(full)

@@ -200,6 +200,9 @@ class FrameReport:
     reason: str = ""
     motion: np.ndarray = field(default_factory=lambda: np.eye(3))
     timings_ms: dict = field(default_factory=dict)
+    #: Channel whose correspondences (or direct alignment) gave this frame's
+    #: motion: ``klt``, ``orb`` ... or ``direct`` (empty when unknown).
+    channel: str = ""
 
     @property
     def fell_back(self) -> bool:

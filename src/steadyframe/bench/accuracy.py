@@ -322,29 +322,55 @@ def images_from_dir(folder: str | os.PathLike, size=(640, 480), tfs=None) -> lis
 # --------------------------------------------------------------------------- running
 
 
-def _config(channel, estimator, seed, matcher, ratio):
+#: ``protocol`` values: ``improved`` (the default: all matches, each match
+#: refined by the channel's Lucas-Kanade step, wrong fits counted as failures)
+#: and ``published`` (the comparative study as published: the best
+#: :data:`PUBLISHED_TOP_N` matches by distance, no refinement, wrong fits
+#: averaged with the rest).
+PROTOCOLS = ("improved", "published")
+PUBLISHED_TOP_N = 100
+
+
+def _config(channel, estimator, seed, matcher, ratio, protocol="improved"):
     from ..config import build_config
 
     cfg = build_config("default", channel=channel, model="rigid", estimator=estimator, seed=seed,
                        scale=1.0, matcher=matcher, ratio=ratio, fallback="identity",
-                       threshold=2.5 if estimator == "rigid2pt" else 2.0)
+                       threshold=2.5 if estimator == "rigid2pt" else 2.0,
+                       top_n=PUBLISHED_TOP_N if protocol == "published" else None)
     if estimator == "rigid2pt":
         cfg = replace(cfg, fit=replace(cfg.fit, iterations=20))
     return cfg
 
 
+def _without_refinement(channel) -> None:
+    """Switch off the Lucas-Kanade match refinement of ``channel`` (and, for ``auto``,
+    of every channel it may choose)."""
+    if hasattr(channel, "refine_window"):
+        channel.refine_window = 0
+    if hasattr(channel, "available") and hasattr(channel, "_get"):
+        for name in channel.available():
+            sub = channel._get(name)
+            if sub is not None and hasattr(sub, "refine_window"):
+                sub.refine_window = 0
+
+
 def estimate(first: np.ndarray, second: np.ndarray, channel: str, *, estimator: str = "rigid2pt",
-             seed: int = 0, matcher: str = "flann", ratio: float = 0.7) -> dict:
-    """Motion first -> second by the engine's analyzer: est_tx/ty/theta, ok, status, inliers."""
+             seed: int = 0, matcher: str = "flann", ratio: float = 0.7, protocol: str = "improved") -> dict:
+    """Motion first -> second by the engine's analyzer: est_tx/ty/theta, ok, status, inliers,
+    and ``channel_used`` (the channel that gave the motion; for ``auto``, the one it chose)."""
     from ..analysis import MotionAnalyzer
 
     h, w = first.shape[:2]
-    an = MotionAnalyzer(_config(channel, estimator, seed, matcher, ratio), w, h)
+    an = MotionAnalyzer(_config(channel, estimator, seed, matcher, ratio, protocol), w, h)
+    if protocol == "published":
+        _without_refinement(an.channel)
     an.analyze(first, 0)
     rep = an.analyze(second, 1)
     ok = rep.status == FitStatus.OK
     out = {"ok": bool(ok), "status": rep.status.value, "n_keypoints": int(rep.n_keypoints),
-           "n_matches": int(rep.n_matches), "n_inliers": int(rep.n_inliers)}
+           "n_matches": int(rep.n_matches), "n_inliers": int(rep.n_inliers),
+           "channel_used": rep.channel or channel}
     if ok:
         tx, ty, th = decompose(rep.motion, (w, h))
         out.update(est_tx=tx, est_ty=ty, est_theta=th)
@@ -362,8 +388,15 @@ def _corner_error(a: np.ndarray, b: np.ndarray, size) -> float:
 def run_accuracy(images: Sequence[BenchImage] | None = None, channels: Sequence[str] | None = None, *,
                  runs: int = 5, seed: int = 0, design: str = "paired", estimator: str = "rigid2pt",
                  matcher: str = "flann", ratio: float = 0.7, noise: float = 0.0, size=(640, 480),
-                 progress: Callable[[int, int], None] | None = None) -> dict:
-    """Run the protocol; returns ``{"records", "summary", "images", "settings"}``."""
+                 progress: Callable[[int, int], None] | None = None, protocol: str = "improved") -> dict:
+    """Run the protocol; returns ``{"records", "summary", "images", "settings"}``.
+
+    ``protocol`` is one of :data:`PROTOCOLS`: ``published`` keeps the best 100
+    matches, turns the match refinement off and averages wrong fits (corner
+    error over :data:`GROSS_PX`) with the others, as the comparative study did;
+    ``improved`` counts wrong fits as failures.  Either way each record says
+    whether its fit was ``gross``.
+    """
     from ..features import CHANNELS
     from ..motion import ESTIMATORS
 
@@ -371,6 +404,8 @@ def run_accuracy(images: Sequence[BenchImage] | None = None, channels: Sequence[
         raise OptionError(f"runs must be 1..1000, got {runs!r}")
     if not (math.isfinite(noise) and 0 <= noise <= 100):
         raise OptionError(f"noise must be 0..100 grey levels, got {noise!r}")
+    if protocol not in PROTOCOLS:
+        raise OptionError(f"unknown protocol {protocol!r}; choose one of: {', '.join(PROTOCOLS)}")
     if estimator not in ESTIMATORS:
         raise OptionError(f"unknown estimator {estimator!r}; choose one of: {', '.join(ESTIMATORS.names())}")
     skipped = {}
@@ -405,7 +440,8 @@ def run_accuracy(images: Sequence[BenchImage] | None = None, channels: Sequence[
                     rs = seed + r
                     rng = np.random.default_rng([rs, 0xACC]) if noise > 0 else None
                     a, b = make_pair(img, t, noise=noise, rng=rng)
-                    e = estimate(a, b, ch, estimator=estimator, seed=rs, matcher=matcher, ratio=ratio)
+                    e = estimate(a, b, ch, estimator=estimator, seed=rs, matcher=matcher, ratio=ratio,
+                                 protocol=protocol)
                     rec = {"channel": ch, "image": img.name, "density_class": img.density_class,
                            "experiment": t.experiment, "sample": t.sample, "run": r, "seed": rs,
                            "gt_tx": t.tx, "gt_ty": t.ty, "gt_theta": t.theta, **e}
@@ -413,7 +449,8 @@ def run_accuracy(images: Sequence[BenchImage] | None = None, channels: Sequence[
                         gt = rigid_matrix(t.tx, t.ty, t.theta, img.size)
                         est = rigid_matrix(e["est_tx"], e["est_ty"], e["est_theta"], img.size)
                         rec["corner_err_px"] = _corner_error(est, gt, img.size)
-                        if rec["corner_err_px"] > GROSS_PX:
+                        rec["gross"] = rec["corner_err_px"] > GROSS_PX
+                        if rec["gross"] and protocol != "published":
                             rec["ok"], rec["status"] = False, "wrong"
                     if e["est_tx"] is not None:
                         rec["err_tx"] = abs(e["est_tx"] - t.tx)
@@ -423,7 +460,7 @@ def run_accuracy(images: Sequence[BenchImage] | None = None, channels: Sequence[
                     done += 1
                     if progress:
                         progress(done, total)
-    settings = {"design": design, "runs": runs, "seed": seed, "estimator": estimator, "model": "rigid",
+    settings = {"protocol": protocol, "design": design, "runs": runs, "seed": seed, "estimator": estimator, "model": "rigid",
                 "matcher": matcher, "ratio": ratio, "noise": noise, "size": list(size),
                 "channels": channels, "skipped_channels": skipped, "seconds": round(time.perf_counter() - t0, 2),
                 "density_measure": "cv2.SIFT_create() default keypoint count on the grey first image",
@@ -448,6 +485,15 @@ def _quantity_of(exp: str) -> tuple[str, ...]:
     return {"translation": ("tx", "ty"), "tx": ("tx",), "ty": ("ty",), "rotation": ("theta",)}[exp]
 
 
+def _used(records) -> dict:
+    """How many estimations each channel gave (``auto`` records the one it chose)."""
+    out: dict = {}
+    for r in records:
+        k = r.get("channel_used") or r["channel"]
+        out[k] = out.get(k, 0) + 1
+    return dict(sorted(out.items()))
+
+
 def summarize(records: Sequence[dict], channels: Sequence[str] | None = None) -> dict:
     """Per (class, channel): mean/std |error| of tx, ty (translation experiments) and theta
     (rotation experiment), runs and failures; plus per-sample cells for the tables."""
@@ -465,7 +511,8 @@ def summarize(records: Sequence[dict], channels: Sequence[str] | None = None) ->
             d = {"runs": len(rr), "failures": sum(not r["ok"] for r in rr),
                  "failures_translation": sum(not r["ok"] for r in rr if r["experiment"] != "rotation"),
                  "failures_rotation": sum(not r["ok"] for r in ro),
-                 "wrong": sum(r.get("status") == "wrong" for r in rr),
+                 "wrong": sum(bool(r.get("gross")) for r in rr),
+                 "used": _used(rr),
                  "tx": _stats(r.get("err_tx") for r in tr if r["ok"]),
                  "ty": _stats(r.get("err_ty") for r in ty_ if r["ok"]),
                  "theta": _stats(r.get("err_theta") for r in ro if r["ok"]),
@@ -482,7 +529,7 @@ def summarize(records: Sequence[dict], channels: Sequence[str] | None = None) ->
                     cell = {"density_class": cls, "channel": ch, "experiment": exp, "sample": s,
                             "gt_tx": rr[0]["gt_tx"], "gt_ty": rr[0]["gt_ty"], "gt_theta": rr[0]["gt_theta"],
                             "runs": len(rr), "failures": sum(not r["ok"] for r in rr)}
-                    cell["wrong"] = sum(r.get("status") == "wrong" for r in rr)
+                    cell["wrong"] = sum(bool(r.get("gross")) for r in rr)
                     for q in ("tx", "ty", "theta"):
                         cell[f"est_{q}"] = _stats(r.get(f"est_{q}") for r in rr if r["ok"])
                         cell[f"err_{q}"] = _stats(r.get(f"err_{q}") for r in rr if r["ok"])
@@ -527,8 +574,15 @@ def format_report(result: dict) -> str:
     out.append(f"steadyframe bench accuracy: seed 001 protocol, {st['runs']} run(s), estimator "
                f"{st['estimator']} (rigid), {st['matcher']} ratio {st['ratio']}, "
                f"{st['size'][0]}x{st['size'][1]}, design {st['design']}, noise {st['noise']}")
-    out.append("cells: mean estimate, and mean |error| ± std over images x successful runs; 'fail' = runs with "
-               f"no fit or a wrong fit (corner error > {GROSS_PX:g} px), never averaged")
+    if st.get("protocol") == "published":
+        out.append(f"protocol published: best {PUBLISHED_TOP_N} matches, no Lucas-Kanade refinement; wrong fits "
+                   f"(corner error > {GROSS_PX:g} px) are averaged with the rest")
+        out.append("cells: mean estimate, and mean |error| ± std over images x runs with a fit; 'fail' = runs "
+                   "with no fit")
+    else:
+        out.append("protocol improved: all matches, refined; cells: mean estimate, and mean |error| ± std over "
+                   f"images x successful runs; 'fail' = runs with no fit or a wrong fit (corner error > "
+                   f"{GROSS_PX:g} px), never averaged")
     for c, why in st.get("skipped_channels", {}).items():
         out.append(f"channel {c} skipped: {why}")
     out.append("images (SIFT keypoints on the first image -> class):")
@@ -601,9 +655,36 @@ def format_report(result: dict) -> str:
                          f"{d['failures']}/{d['runs']}"]
                         + ([_f(v, 4) for v in sd] if sd else ["-", "-", "-"]))
     out.append(_table(rows, header))
+    out.append("")
+    out.append(solved_table(result))
     out.append(f"({len(result['records'])} estimations in {st['seconds']} s; seed low class: "
                f"averaged over its detectors only)")
     return "\n".join(out)
+
+
+def solved_table(result: dict) -> str:
+    """Per channel over every image: cases solved (a fit within the corner tolerance), wrong fits,
+    mean |error| of Tx, Ty (translations) and theta (rotations), and the channels that gave the fits."""
+    recs = result["records"]
+    header = ["channel", "solved", "wrong", "mean |err Tx| px", "mean |err Ty| px", "mean |err theta| deg",
+              "channels used"]
+    rows = []
+    for ch in result["settings"]["channels"]:
+        rr = [r for r in recs if r["channel"] == ch]
+        if not rr:
+            continue
+        solved = sum(1 for r in rr if r["ok"] and not r.get("gross"))
+        wrong = sum(bool(r.get("gross")) for r in rr)
+        ok = [r for r in rr if r["ok"]]
+        tr = [r for r in ok if r["experiment"] != "rotation"]
+        ro = [r for r in ok if r["experiment"] == "rotation"]
+        tx = _stats(r.get("err_tx") for r in tr if r["experiment"] in ("translation", "tx"))
+        ty = _stats(r.get("err_ty") for r in tr if r["experiment"] in ("translation", "ty"))
+        th = _stats(r.get("err_theta") for r in ro)
+        used = ", ".join(f"{k} {v}" for k, v in _used(ok).items()) or "-"
+        rows.append([ch, f"{solved}/{len(rr)} ({100.0 * solved / len(rr):.0f} %)", str(wrong),
+                     _f(tx["mean"]), _f(ty["mean"]), _f(th["mean"]), used])
+    return "cases solved per channel, all images:\n" + _table(rows, header)
 
 
 # --------------------------------------------------------------------------- plots

@@ -1,7 +1,8 @@
 """Feature channels: sources of frame-to-frame correspondences.
 
 Every channel is registered in :data:`CHANNELS` under its name (``orb``,
-``sift``, ``akaze``, ``klt``, ``superpoint``, ``aliked``) and built from a
+``sift``, ``akaze``, ``klt``, ``superpoint``, ``aliked``, ``direct`` for
+whole-frame alignment, ``auto`` to choose among them per frame) and built from a
 :class:`~steadyframe.config.ChannelConfig` by :func:`make_channel`.  A channel
 is stateful over a stream of 2-D uint8 analysis frames::
 
@@ -19,6 +20,8 @@ from __future__ import annotations
 from ..config import ChannelConfig
 from ._base import CHANNELS, Channel, FeatureChannel
 from .akaze import AkazeChannel, akaze_factory
+from .direct_align import DirectChannel
+from .auto import AutoChannel  # noqa: F401  (after the channels it chooses from)
 from .aliked import AlikedChannel  # noqa: F401  (torch imported on construction)
 from .klt import KltChannel
 from .orb import OrbChannel
@@ -34,6 +37,8 @@ __all__ = [
     "SiftChannel",
     "AkazeChannel",
     "KltChannel",
+    "DirectChannel",
+    "AutoChannel",
     "akaze_factory",
 ]
 

@@ -33,6 +33,14 @@ class Channel(Protocol):
     ``step(gray)`` returns pairs between the previous step's frame (``src``)
     and this one (``dst``) in analysis-frame pixels; the first step after
     :meth:`reset` returns ``Correspondences.empty(n_keypoints)``.
+
+    Optional hooks, looked up with ``getattr`` by
+    :class:`~steadyframe.analysis.MotionAnalyzer`: ``last_used`` (str), the
+    channel that produced the last step's pairs when a channel delegates (the
+    ``auto`` channel), recorded as ``FrameReport.channel``; and
+    ``feedback(report)``, called with every finished
+    :class:`~steadyframe.types.FrameReport` (after the fit and any fallback), so
+    a channel can learn from the quality of the fits its pairs gave.
     """
 
     name: str

@@ -1,0 +1,264 @@
+"""``auto``: picks the channel for each frame from the scene and from recent fits.
+
+The mine-rescue stabilizer selects "the most appropriate channel according to
+the operating environment"; this channel does so per frame:
+
+* **Scene measures** (:func:`measure_scene`, on a reduced copy of the analysis
+  frame, about a millisecond): texture (density of corners whose minimum
+  eigenvalue clears an absolute floor, so sensor noise on a dark frame does not
+  count as texture), light (mean luma), contrast (1st-99th percentile spread)
+  and sharpness (variance of the Laplacian).
+* **A ladder per scene** (:func:`ladder`): textured scenes try KLT (fast,
+  sub-pixel), then the rotation- and scale-invariant descriptors (SIFT, ORB,
+  AKAZE, SuperPoint when its runtime is installed), then direct alignment;
+  textureless or very dark scenes try direct alignment first.
+* **A check of every answer**: the chosen channel's correspondences must hold
+  a consensus (a similarity fitted by RANSAC keeps at least
+  :data:`MIN_CONSENSUS` pairs and :data:`MIN_CONSENSUS_RATIO` of them; for
+  direct alignment, the ECC correlation).  When they do not, the next rung is
+  tried on the same pair of frames.
+* **Fit feedback**: :class:`~steadyframe.analysis.MotionAnalyzer` calls
+  :meth:`AutoChannel.feedback` with each frame's report; a failed or weakly
+  supported fit counts against the channel that produced it.
+* **Hysteresis**: a channel that had to be reached down the ladder stays in
+  use for :data:`HOLD_FRAMES` frames; a change of scene class takes effect
+  only after it has lasted :data:`SCENE_FRAMES` frames; so the choice does not
+  flap between channels on alternate frames.
+
+:attr:`AutoChannel.last_used` names the channel whose correspondences the last
+:meth:`~AutoChannel.step` returned (recorded in every frame's report).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from ..config import ChannelConfig
+from ..types import Correspondences, FitStatus, OptionError
+from ._base import CHANNELS, as_gray
+
+__all__ = ["AutoChannel", "SceneMeasure", "measure_scene", "ladder", "FEATURE_CHANNELS"]
+
+log = logging.getLogger(__name__)
+
+#: Feature channels auto may use, in order of preference for textured scenes.
+FEATURE_CHANNELS = ("klt", "sift", "orb", "akaze", "superpoint")
+#: Corners per 10 000 analysis pixels below which a scene is textureless.
+LOW_TEXTURE = 2.0
+#: Mean luma below which (with contrast under :data:`DARK_CONTRAST`) a scene is dark.
+DARK_LUMA = 30.0
+DARK_CONTRAST = 40.0
+#: Minimum-eigenvalue floor of a corner (grey levels squared per pixel, 3x3 block).
+CORNER_FLOOR = 40.0
+#: Consensus a channel's correspondences must reach to be used.
+MIN_CONSENSUS = 12
+MIN_CONSENSUS_RATIO = 0.4
+#: Frames a channel reached down the ladder is kept.
+HOLD_FRAMES = 15
+#: Frames a new scene class must last before the ladder changes.
+SCENE_FRAMES = 5
+#: Analysed side of the reduced copy the scene is measured on.
+MEASURE_SIDE = 240
+
+
+@dataclass(frozen=True)
+class SceneMeasure:
+    """What :func:`measure_scene` found: ``texture`` (corners per 10 000 px),
+    ``light`` (mean luma), ``contrast`` (p99 - p1 grey levels), ``sharpness``
+    (variance of the Laplacian) and the resulting ``kind`` (``textured``,
+    ``low-texture`` or ``dark``)."""
+
+    texture: float
+    light: float
+    contrast: float
+    sharpness: float
+    kind: str
+
+
+def measure_scene(gray: np.ndarray) -> SceneMeasure:
+    """Texture, light, contrast and sharpness of one analysis frame (see the module docstring)."""
+    g = as_gray(gray)
+    f = MEASURE_SIDE / max(g.shape)
+    small = cv2.resize(g, (max(8, int(g.shape[1] * f)), max(8, int(g.shape[0] * f))),
+                       interpolation=cv2.INTER_AREA) if f < 1 else g
+    sm = cv2.GaussianBlur(small, (3, 3), 0).astype(np.float32)
+    eig = cv2.cornerMinEigenVal(sm, 3)
+    # local maxima above the floor (each corner counted once)
+    peaks = (eig >= CORNER_FLOOR) & (eig >= cv2.dilate(eig, np.ones((5, 5), np.uint8)))
+    texture = 1e4 * float(np.count_nonzero(peaks)) / small.size
+    p1, p99 = np.percentile(small, (1, 99))
+    light = float(small.mean())
+    contrast = float(p99 - p1)
+    sharp = float(cv2.Laplacian(sm, cv2.CV_32F).var())
+    if light < DARK_LUMA and contrast < DARK_CONTRAST:
+        kind = "dark"
+    elif texture < LOW_TEXTURE:
+        kind = "low-texture"
+    else:
+        kind = "textured"
+    return SceneMeasure(texture, light, contrast, sharp, kind)
+
+
+def ladder(kind: str, available) -> list[str]:
+    """Channels to try, in order, for a scene of ``kind`` (only the ``available`` ones)."""
+    feats = [c for c in FEATURE_CHANNELS if c in available]
+    if kind == "textured":
+        order = feats + ["direct"]
+    else:
+        # KLT still finds the few corners there are; descriptors rarely do
+        order = ["direct"] + feats
+    return [c for c in order if c in available]
+
+
+def _consensus(c: Correspondences) -> bool:
+    n = len(c)
+    if n < MIN_CONSENSUS:
+        return False
+    _, inl = cv2.estimateAffinePartial2D(c.src, c.dst, method=cv2.RANSAC, ransacReprojThreshold=2.0,
+                                         maxIters=200, confidence=0.99)
+    if inl is None:
+        return False
+    k = int(inl.sum())
+    return k >= MIN_CONSENSUS and k >= MIN_CONSENSUS_RATIO * n
+
+
+@CHANNELS.register("auto")
+class AutoChannel:
+    """Chooses among the registered channels per frame (see the module docstring)."""
+
+    name = "auto"
+
+    def __init__(self, cfg: ChannelConfig | None = None):
+        self.cfg = cfg if cfg is not None else ChannelConfig(name=self.name)
+        self._channels: dict = {}
+        self._missing: dict[str, str] = {}
+        self.reset()
+
+    def __repr__(self) -> str:
+        return f"AutoChannel(current={self.current!r})"
+
+    # -- channels ---------------------------------------------------------------
+
+    def _get(self, name: str):
+        """The channel ``name``, built on first use; None when it cannot be built here."""
+        if name in self._missing:
+            return None
+        ch = self._channels.get(name)
+        if ch is None:
+            try:
+                ch = CHANNELS.get(name)(replace(self.cfg, name=name))
+            except (OptionError, ImportError, RuntimeError, OSError) as exc:
+                self._missing[name] = str(exc)
+                log.info("auto channel: %s unavailable (%s)", name, exc)
+                return None
+            self._channels[name] = ch
+        return ch
+
+    def available(self) -> list[str]:
+        """Channels auto may use (those not known to be unbuildable here)."""
+        names = list(FEATURE_CHANNELS) + ["direct"]
+        return [n for n in names if n in CHANNELS and n not in self._missing]
+
+    # -- protocol ---------------------------------------------------------------
+
+    def reset(self) -> None:
+        for ch in self._channels.values():
+            ch.reset()
+        self._prev: np.ndarray | None = None
+        self._frame = 0
+        self._fed: dict[str, int] = {}
+        self.current = ""
+        self.last_used = ""
+        self._hold = 0
+        self._kind = ""
+        self._kind_new = ""
+        self._kind_count = 0
+        self._strikes: dict[str, int] = {}
+        self.scene: SceneMeasure | None = None
+
+    def _scene_kind(self, m: SceneMeasure) -> str:
+        if not self._kind:
+            self._kind = m.kind
+        elif m.kind != self._kind:
+            self._kind_count = self._kind_count + 1 if m.kind == self._kind_new else 1
+            self._kind_new = m.kind
+            if self._kind_count >= SCENE_FRAMES:
+                self._kind, self._kind_count = m.kind, 0
+        else:
+            self._kind_count = 0
+        return self._kind
+
+    def _run(self, name: str, g: np.ndarray) -> Correspondences | None:
+        ch = self._get(name)
+        if ch is None:
+            return None
+        if self._fed.get(name) == self._frame - 1 and self._prev is not None:
+            c = ch.step(g)
+        elif self._prev is not None:
+            c = ch.pair(self._prev, g)
+        else:
+            c = ch.step(g)
+        self._fed[name] = self._frame
+        return c
+
+    def _good(self, name: str, c: Correspondences) -> bool:
+        if name == "direct":
+            return len(c) > 0
+        return _consensus(c)
+
+    def step(self, gray: np.ndarray) -> Correspondences:
+        g = as_gray(gray)
+        self.scene = measure_scene(g)
+        kind = self._scene_kind(self.scene)
+        order = ladder(kind, self.available())
+        if self._hold > 0 and self.current in order:
+            order.remove(self.current)
+            order.insert(0, self.current)
+            self._hold -= 1
+        # a channel that just failed the analyzer's fit goes to the back
+        order.sort(key=lambda n: self._strikes.get(n, 0) > 0)
+        first = order[0] if order else ""
+        result = Correspondences.empty(0)
+        used = first
+        if self._prev is None or self._prev.shape != g.shape:
+            if first:
+                result = self._run(first, g) or Correspondences.empty(0)
+        else:
+            for k, name in enumerate(order):
+                c = self._run(name, g)
+                if c is None:
+                    continue
+                if self._good(name, c) or k == len(order) - 1:
+                    result, used = c, name
+                    if k > 0:
+                        self._hold = HOLD_FRAMES
+                    break
+                if len(c) > len(result):
+                    result, used = c, name
+        for n in list(self._strikes):
+            self._strikes[n] = max(0, self._strikes[n] - 1)
+        self.current = self.last_used = used
+        self._prev = g.copy()
+        self._frame += 1
+        return result
+
+    def feedback(self, report) -> None:
+        """Take the analyzer's verdict on the last step (a :class:`~steadyframe.types.FrameReport`):
+        a failed fit, or one supported by under half of the matches, counts against
+        the channel that produced the correspondences."""
+        if report.status == FitStatus.FIRST or not self.last_used:
+            return
+        weak = report.status != FitStatus.OK or (report.n_matches and report.n_inliers < 0.5 * report.n_matches)
+        if weak:
+            self._strikes[self.last_used] = 3
+            if self.current == self.last_used:
+                self._hold = 0
+
+    def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences:
+        self.reset()
+        self.step(gray_a)
+        return self.step(gray_b)
