@@ -43,3 +43,32 @@ def post_json(url: str, doc: dict, timeout: float = 5.0, headers: dict | None = 
             return r.status, json.loads(r.read())
     except urllib.error.HTTPError as e:
         return e.code, json.loads(e.read())
+
+
+def raw_http(port: int, data: bytes, timeout: float = 10.0):
+    """Send raw bytes to 127.0.0.1:port and read one HTTP response: (status, headers dict, body).
+
+    Raises AssertionError when the server closes the connection without a
+    complete status line and headers (a dropped request), OSError on a reset.
+    """
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout) as c:
+        c.sendall(data)
+        buf = b""
+        while b"\r\n\r\n" not in buf:
+            chunk = c.recv(65536)
+            if not chunk:
+                raise AssertionError(f"connection closed without an answer (got {buf[:80]!r})")
+            buf += chunk
+        head, body = buf.split(b"\r\n\r\n", 1)
+        lines = head.decode("latin-1").split("\r\n")
+        status = int(lines[0].split()[1])
+        headers = {k.strip().lower(): v.strip() for k, v in (ln.split(":", 1) for ln in lines[1:] if ":" in ln)}
+        n = int(headers.get("content-length", "0"))
+        while len(body) < n:
+            chunk = c.recv(65536)
+            if not chunk:
+                break
+            body += chunk
+        return status, headers, body[:n]
