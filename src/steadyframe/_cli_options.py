@@ -37,7 +37,12 @@ def add_pipeline_options(p: argparse.ArgumentParser, *,
 
     Every flag defaults to None, so an option left out keeps the preset's
     value.  Returns the argument groups by title, for callers adding more.
+    Stages that installed plugins register are loaded first, so their names
+    are valid choices.
     """
+    from ._registry import load_plugins
+
+    load_plugins()
     p.add_argument("--preset", default="default", choices=list(PRESETS),
                    help="named settings; every flag below overrides it (default: %(default)s)")
     groups: dict[str, argparse._ArgumentGroup] = {}

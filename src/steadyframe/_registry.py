@@ -14,13 +14,18 @@ the known choices, so command-line choices and presets come from the registry.
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 from typing import Callable, Generic, Iterator, TypeVar
 
 from .types import OptionError
 
 T = TypeVar("T")
 
-__all__ = ["Registry"]
+__all__ = ["Registry", "import_submodules", "load_plugins"]
+
+#: Entry-point group of third-party packages that register stages of their own.
+PLUGIN_GROUP = "steadyframe.plugins"
 
 
 class Registry(Generic[T]):
@@ -57,3 +62,40 @@ class Registry(Generic[T]):
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names())
+
+
+def import_submodules(package: str) -> None:
+    """Import every module of ``package`` (not starting with ``_``), so each registers itself.
+
+    A new stage is then one new file in its package: no list to extend.
+    """
+    pkg = importlib.import_module(package)
+    for info in pkgutil.iter_modules(pkg.__path__):
+        if not info.name.startswith("_"):
+            importlib.import_module(f"{package}.{info.name}")
+
+
+_plugins_loaded = False
+
+
+def load_plugins() -> list[str]:
+    """Import the modules that installed packages declare under the ``steadyframe.plugins`` entry point.
+
+    Returns their names; a plugin that fails to import is skipped with a
+    warning (it never stops a run).  Loads once per process.
+    """
+    global _plugins_loaded
+    if _plugins_loaded:
+        return []
+    _plugins_loaded = True
+    import logging
+    from importlib.metadata import entry_points
+
+    names = []
+    for ep in entry_points(group=PLUGIN_GROUP):
+        try:
+            ep.load()
+            names.append(ep.name)
+        except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the program
+            logging.getLogger(__name__).warning("steadyframe plugin %s failed to load: %s", ep.name, exc)
+    return names

@@ -18,7 +18,9 @@ from __future__ import annotations
 from ..config import SmoothConfig
 from ..types import OptionError
 from ._base import SMOOTHERS, Smoother, SmootherStream, WindowStream
-from . import average, gaussian, identity, kalman, kalman_median, l1, lock, median  # noqa: F401  (register)
+from .._registry import import_submodules
+
+import_submodules(__name__)  # every module of this package registers its smoothers
 from .average import AverageSmoother
 from .gaussian import GaussianSmoother
 from .identity import IdentitySmoother
