@@ -33,7 +33,7 @@ def _cmd_superpoint(args) -> int:
         raise OptionError("no shipped superpoint weights to start from: pass --init FILE or --teacher aliked-n16")
     if init and not Path(init).is_file():
         raise InputError(f"{init}: no such weights file")
-    require_torch()
+    require_torch("training the superpoint channel")
     from .features.superpoint import train
 
     argv = ["--out", str(out), "--joint-steps", str(args.steps), "--batch", str(args.batch),
@@ -55,7 +55,9 @@ def add_parsers(sub) -> None:
     p = tsub.add_parser("superpoint", help="fine-tune SuperPoint on your own images or video")
     p.add_argument("--images", default="", metavar="DIR", help="folder of images to train on")
     p.add_argument("--video", default="", metavar="FILE", help="video to train on (frames spread over it)")
-    p.add_argument("--out", required=True, help="weights to write (.pt); use with --weights / weights=")
+    p.add_argument("--out", required=True, help="weights to write (.pt); use with --weights / weights= (they run on "
+                   "onnxruntime after an export on the fly, which needs PyTorch; "
+                   "python -m steadyframe.features.superpoint.export_onnx writes an .onnx that does not)")
     p.add_argument("--init", default="", help="start from these weights (default: the shipped ones)")
     p.add_argument("--teacher", default="", help="label your pictures with a pretrained channel "
                    "(aliked-n16; needs the aliked extra) instead of homographic adaptation")

@@ -1,7 +1,9 @@
-"""The superpoint channel: shapes and contracts (random network), the optional
-torch dependency, the MagicLeap weight layout, and the shipped weights."""
+"""The superpoint channel: contracts and accuracy on the shipped ONNX model (no
+PyTorch needed), the optional runtimes, the MagicLeap weight layout, and, where
+PyTorch is installed, that the ONNX model and the PyTorch weights agree."""
 
 import builtins
+import importlib.util
 import subprocess
 import sys
 
@@ -11,8 +13,9 @@ import pytest
 
 from steadyframe.config import ChannelConfig
 from steadyframe.features import CHANNELS, make_channel
-from steadyframe.features.superpoint import DEFAULT_WEIGHTS, SuperPointChannel
+from steadyframe.features.superpoint import DEFAULT_WEIGHTS, ONNX_WEIGHTS, SuperPointChannel
 from steadyframe.features.superpoint._channel import INSTALL_HINT
+from steadyframe.features.superpoint._runtime import ONNX_HINT
 from steadyframe.types import Correspondences, OptionError
 
 W, H = 160, 120
@@ -26,12 +29,21 @@ def _photo(w=W, h=H, name="camera"):
 
 
 def _random_channel(**kw):
+    """A channel on a random network (PyTorch runtime unless ``deep_runtime`` says otherwise)."""
     torch = pytest.importorskip("torch")
     from steadyframe.features.superpoint._net import SuperPointNet
 
     torch.manual_seed(0)
     kw.setdefault("deep_threshold", 1e-4)
+    kw.setdefault("deep_runtime", "torch")
     return SuperPointChannel(ChannelConfig(name="superpoint", **kw), net=SuperPointNet(), device="cpu")
+
+
+def _channel(**kw):
+    """A channel on the shipped ONNX model (onnxruntime, no PyTorch), low threshold."""
+    pytest.importorskip("onnxruntime")
+    kw.setdefault("deep_threshold", 1e-4)
+    return SuperPointChannel(ChannelConfig(name="superpoint", **kw))
 
 
 # --------------------------------------------------------------------------- no torch
@@ -41,23 +53,51 @@ def test_registered_and_importable():
     assert "superpoint" in CHANNELS.names()
 
 
-def test_no_torch_says_how_to_install(monkeypatch):
+def _block(monkeypatch, *modules):
+    """Make ``import m`` fail for each of ``modules`` (and their submodules)."""
     real = builtins.__import__
 
     def fake(name, *a, **k):
-        if name == "torch" or name.startswith("torch."):
-            raise ImportError("No module named 'torch'")
+        if any(name == m or name.startswith(m + ".") for m in modules):
+            raise ImportError(f"No module named {name!r}")
         return real(name, *a, **k)
 
     monkeypatch.setattr(builtins, "__import__", fake)
-    monkeypatch.delitem(sys.modules, "torch", raising=False)
+    for m in modules:
+        monkeypatch.delitem(sys.modules, m, raising=False)
+
+
+def test_no_torch_runs_the_shipped_model_and_says_when_torch_is_needed(monkeypatch, tmp_path):
+    pytest.importorskip("onnxruntime")
+    _block(monkeypatch, "torch")
+    ch = make_channel(ChannelConfig(name="superpoint"))
+    assert ch.net is None and ch.device == "cpu"
+    g = _photo()
+    assert len(ch.pair(g, np.roll(g, 2, axis=1))) > 20
+    with pytest.raises(OptionError) as e:
+        make_channel(ChannelConfig(name="superpoint", deep_runtime="torch"))
+    msg = str(e.value)
+    assert msg == INSTALL_HINT.format("the superpoint channel's PyTorch runtime (deep_runtime='torch')")
+    assert "pip install 'steadyframe[deep]'" in msg and "\n" not in msg
+    # custom PyTorch weights on the ONNX runtime need torch to convert them
+    pt = tmp_path / "mine.pt"
+    pt.write_bytes(DEFAULT_WEIGHTS.read_bytes())
+    with pytest.raises(OptionError) as e:
+        make_channel(ChannelConfig(name="superpoint", weights=str(pt)))
+    msg = str(e.value)
+    assert "pip install 'steadyframe[deep]'" in msg and "export_onnx" in msg and "\n" not in msg
+
+
+def test_no_onnxruntime_says_how_to_install(monkeypatch):
+    _block(monkeypatch, "onnxruntime")
     with pytest.raises(OptionError) as e:
         make_channel(ChannelConfig(name="superpoint"))
-    msg = str(e.value)
-    assert msg == INSTALL_HINT and "pip install 'steadyframe[deep]'" in msg and "\n" not in msg
+    assert str(e.value) == ONNX_HINT and "pip install 'steadyframe[onnx]'" in ONNX_HINT
 
 
 def test_steadyframe_works_without_torch():
+    """A fresh interpreter with no torch: imports, a classic channel, and the
+    superpoint channel on its shipped ONNX model (where onnxruntime is installed)."""
     code = ("import sys; sys.modules['torch'] = None\n"
             "import numpy as np, steadyframe, steadyframe.api, steadyframe.cli\n"
             "from steadyframe.features import make_channel, CHANNELS\n"
@@ -65,11 +105,50 @@ def test_steadyframe_works_without_torch():
             "from steadyframe.types import OptionError\n"
             "g = (np.random.default_rng(0).random((120, 160)) * 255).astype(np.uint8)\n"
             "assert make_channel(ChannelConfig(name='orb')).pair(g, g).src.shape[1] == 2\n"
-            "try:\n    make_channel(ChannelConfig(name='superpoint'))\n"
+            "try:\n    c = make_channel(ChannelConfig(name='superpoint')).pair(g, np.roll(g, 3, axis=1))\n"
+            "    print(len(c) > 20)\n"
             "except OptionError as e:\n    print(e)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == INSTALL_HINT
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        assert r.stdout.strip() == ONNX_HINT
+    else:
+        assert r.stdout.strip() == "True"
+
+
+def test_shipped_onnx_model_ships_with_its_threshold():
+    from steadyframe.features.superpoint._runtime import THRESHOLD_KEY, OnnxNet
+
+    pytest.importorskip("onnxruntime")
+    assert ONNX_WEIGHTS.is_file() and ONNX_WEIGHTS.stat().st_size < 3_000_000   # float16 weights
+    net = OnnxNet(ONNX_WEIGHTS)
+    # calibrated by train.py (far below SuperPoint's 0.015) and used by the channel
+    assert 0 < net.threshold < 0.015 and THRESHOLD_KEY in net.meta
+    assert SuperPointChannel().threshold == net.threshold
+    heat, desc = net(_photo(96, 64))
+    assert heat.shape == (64, 96) and desc.shape == (256, 8, 12)
+    assert heat.dtype == desc.dtype == np.float32 and 0 <= heat.min() and heat.max() <= 1
+
+
+def test_onnx_weights_option(tmp_path):
+    pytest.importorskip("onnxruntime")
+    mine = tmp_path / "mine.onnx"
+    mine.write_bytes(ONNX_WEIGHTS.read_bytes())
+    g = _photo()
+    a = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(mine))).detect(g)
+    b = SuperPointChannel().detect(g)
+    assert len(a) > 20 and np.array_equal(a.xy, b.xy) and np.array_equal(a.descriptors, b.descriptors)
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(OptionError, match="cannot load superpoint ONNX model") as e:
+        SuperPointChannel(ChannelConfig(name="superpoint", weights=str(bad)))
+    assert "\n" not in str(e.value)
+    with pytest.raises(OptionError, match="not found"):
+        SuperPointChannel(ChannelConfig(name="superpoint", weights=str(tmp_path / "nope.onnx")))
+    with pytest.raises(OptionError, match="deep_runtime='onnx'"):
+        SuperPointChannel(ChannelConfig(name="superpoint", weights=str(mine), deep_runtime="torch"))
 
 
 # --------------------------------------------------------------------------- network shapes
@@ -99,7 +178,7 @@ def test_net_shapes_and_heatmap():
 
 
 def test_detect_contract():
-    ch = _random_channel(spread="none", border=0)
+    ch = _channel(spread="none", border=0)
     g = _photo()
     f = ch.detect(g)
     assert len(f) > 50 and f.binary is False
@@ -114,34 +193,34 @@ def test_detect_contract():
 
 def test_border_removal():
     b = 20
-    f = _random_channel(spread="none", border=b).detect(_photo())
+    f = _channel(spread="none", border=b).detect(_photo())
     assert len(f) > 0
     assert f.xy.min() >= b and f.xy[:, 0].max() <= W - 1 - b and f.xy[:, 1].max() <= H - 1 - b
-    assert _random_channel(spread="none", border=0).detect(_photo()).xy.min() < b
+    assert _channel(spread="none", border=0).detect(_photo()).xy.min() < b
 
 
 def test_top_k_count_and_order():
     g = _photo()
-    all_ = _random_channel(spread="none").detect(g)
-    f = _random_channel(spread="none", top_k=50).detect(g)
+    all_ = _channel(spread="none").detect(g)
+    f = _channel(spread="none", top_k=50).detect(g)
     assert len(all_) > 50 and len(f) == 50
     assert f.scores.min() >= np.sort(all_.scores)[-50] - 1e-7
 
 
 def test_nms_thins_keypoints():
     g = _photo()
-    n0 = len(_random_channel(spread="none").detect(g))
-    n_fixed = len(_random_channel(spread="none", nms="fixed", nms_radius=4).detect(g))
-    n_adapt = len(_random_channel(spread="none", nms="adaptive", nms_radius=4).detect(g))
+    n0 = len(_channel(spread="none").detect(g))
+    n_fixed = len(_channel(spread="none", nms="fixed", nms_radius=4).detect(g))
+    n_adapt = len(_channel(spread="none", nms="adaptive", nms_radius=4).detect(g))
     assert n_fixed < n0 and n_adapt < n0
 
 
 def test_pair_and_hybrid_contract():
     g = _photo(256, 192)
     g2 = np.roll(g, 2, axis=1)
-    c = _random_channel().pair(g, g2)
+    c = _channel().pair(g, g2)
     assert isinstance(c, Correspondences) and c.n_keypoints > 0
-    ch = _random_channel(hybrid_interval=3)
+    ch = _channel(hybrid_interval=3)
     assert len(ch.step(g)) == 0 and ch.keyframes == 1
     for i in range(1, 5):
         c = ch.step(np.roll(g, i, axis=1))
@@ -178,9 +257,13 @@ def test_magicleap_layout_loads(tmp_path):
     torch.save({"module." + k: v.half() for k, v in state.items()}, p16)
     net16 = load_weights(SuperPointNet(), p16)
     assert net16.conv1a.weight.dtype == torch.float32
-    # the channel takes weights=PATH
-    ch = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(path)), device="cpu")
+    # the channel takes weights=PATH, on PyTorch and (exported on the fly) on onnxruntime
+    ch = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(path), deep_runtime="torch"), device="cpu")
     assert torch.equal(ch.net.convDb.weight, state["convDb.weight"])
+    if importlib.util.find_spec("onnxruntime"):
+        on_ort = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(path)))
+        assert on_ort.net is None
+        np.testing.assert_allclose(on_ort.heatmap(_photo()), ch.heatmap(_photo()), atol=1e-5)
     bad = tmp_path / "bad.pth"
     torch.save({"conv1.weight": torch.zeros(1)}, bad)
     with pytest.raises(OptionError, match="cannot load superpoint weights"):
@@ -220,45 +303,96 @@ def _shift_error(cfg):
     return float(np.hypot(est[0] - SHIFT[0], est[1] - SHIFT[1]))
 
 
-@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights missing")
-def test_shipped_weights_recover_shift():
-    pytest.importorskip("torch")
-    err = _shift_error(ChannelConfig(name="superpoint", nms="fixed"))
+@pytest.mark.parametrize("runtime", ["onnx", "torch"])
+def test_shipped_weights_recover_shift(runtime):
+    pytest.importorskip("onnxruntime" if runtime == "onnx" else "torch")
+    err = _shift_error(ChannelConfig(name="superpoint", nms="fixed", deep_runtime=runtime))
     assert err <= 0.2, f"shift error {err:.3f} px"
 
 
-def test_onnx_runtime_matches_torch():
-    """The ONNX export run by onnxruntime gives the PyTorch network's keypoints and descriptors."""
-    pytest.importorskip("torch")
+def test_hybrid_on_the_shipped_model_tracks_a_known_pan():
+    """Hybrid mode: keyframes every 3 frames, KLT in between, each step's motion the pan's."""
+    g = _photo(320, 240, "camera")
+    ch = _channel(hybrid_interval=3, deep_threshold=0.0)
+    frames = [np.ascontiguousarray(np.roll(g, 2 * i, axis=1)[:, 40:280]) for i in range(7)]
+    assert len(ch.step(frames[0])) == 0
+    for f in frames[1:]:
+        c = ch.step(f)
+        assert len(c) > 50 and c.n_keypoints > 50
+        np.testing.assert_allclose(np.median(c.dst - c.src, axis=0), (2, 0), atol=0.05)
+    assert ch.keyframes == 3          # frames 0, 3 and 6
+
+
+def test_random_net_onnx_export_matches_torch():
+    """A network exported on the fly and run by onnxruntime gives PyTorch's outputs and keypoints."""
     pytest.importorskip("onnxruntime")
-    pytest.importorskip("onnx")
     g = _photo(200, 152)
     ta, tb = _random_channel(), _random_channel(deep_runtime="onnx")
-    assert tb._ort is not None and ta._ort is None
+    assert ta.net is not None and tb.net is None
     ha, da, *_ = ta._forward(g)
     hb, db, *_ = tb._forward(g)
-    assert ha.shape == hb.shape == (152, 200)
+    assert ha.shape == hb.shape == (152, 200) and da.shape == db.shape == (256, 19, 25)
     np.testing.assert_allclose(ha, hb, atol=1e-5)
-    np.testing.assert_allclose(da.numpy(), db.numpy(), atol=1e-4)
+    np.testing.assert_allclose(da, db, atol=1e-4)
     # the random net's scores tie often: compare the keypoint sets, not their order
     a, b = ta.detect(g), tb.detect(g)
     pa, pb = {tuple(np.round(p, 2)) for p in a.xy}, {tuple(np.round(p, 2)) for p in b.xy}
     assert len(a) > 20 and len(pa & pb) >= 0.95 * len(pa)
 
 
-def test_onnx_runtime_missing_says_how_to_install():
-    code = ("import sys; sys.modules['onnxruntime'] = None\n"
-            "import torch\n"
-            "from steadyframe.features.superpoint import SuperPointChannel\n"
-            "from steadyframe.features.superpoint._net import SuperPointNet\n"
-            "from steadyframe.config import ChannelConfig\n"
-            "from steadyframe.types import OptionError\n"
-            "try:\n    SuperPointChannel(ChannelConfig(name='superpoint', deep_runtime='onnx'), net=SuperPointNet())\n"
-            "except OptionError as e:\n    print(e)\n")
-    pytest.importorskip("torch")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "deep_runtime='onnx' needs onnxruntime and onnx: pip install 'steadyframe[onnx]'"
+def test_descriptor_sampling_matches_torch_grid_sample():
+    torch = pytest.importorskip("torch")
+    from steadyframe.features.superpoint._net import sample_descriptors as torch_sample
+    from steadyframe.features.superpoint._runtime import sample_descriptors
+
+    rng = np.random.default_rng(0)
+    desc = rng.normal(size=(256, 6, 9)).astype(np.float32)
+    # inside, on cell centres, and beyond the outer centres (border clamp)
+    xy = np.r_[rng.uniform(0, 72, (200, 2)) * [1, 48 / 72], [[3.5, 3.5], [0, 0], [71, 47], [-0.5, 20]]]
+    xy = xy.astype(np.float32)
+    ref = torch_sample(torch.from_numpy(desc)[None], torch.from_numpy(xy), 72, 48).numpy()
+    got = sample_descriptors(desc, xy)
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    assert sample_descriptors(desc, xy[:0]).shape == (0, 256)
+
+
+def test_shipped_onnx_model_is_the_shipped_weights(tmp_path):
+    """The shipped ONNX model computes what the shipped PyTorch weights compute, carries
+    their threshold, and the channel finds the same keypoints and matches on both runtimes;
+    the export script rebuilds it."""
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("onnx")
+    from steadyframe.features.superpoint import export_onnx
+    from steadyframe.features.superpoint._net import weights_meta
+    from steadyframe.features.superpoint._runtime import OnnxNet, TorchNet
+
+    net, meta = export_onnx.load_torch_net(DEFAULT_WEIGHTS)
+    shipped = OnnxNet(ONNX_WEIGHTS)
+    assert shipped.threshold == pytest.approx(weights_meta(DEFAULT_WEIGHTS)["deep_threshold"], rel=1e-12)
+    g = _photo(240, 176)
+    for a, b, tol in zip(TorchNet(torch, net)(g), shipped(g), (1e-5, 1e-4)):
+        np.testing.assert_allclose(a, b, atol=tol)
+    # the channel on both runtimes: same keypoints, same matches
+    g1 = _photo(480, 360)
+    g2 = cv2.warpAffine(g1, np.float64([[1, 0, SHIFT[0]], [0, 1, SHIFT[1]]]), (480, 360),
+                        flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
+    on = {rt: SuperPointChannel(ChannelConfig(name="superpoint", deep_runtime=rt), device="cpu")
+          for rt in ("onnx", "torch")}
+    fa, fb = on["onnx"].detect(g1), on["torch"].detect(g1)
+    assert len(fa) == len(fb) > 100
+    np.testing.assert_allclose(fa.xy, fb.xy, atol=1e-3)
+    np.testing.assert_allclose(fa.descriptors, fb.descriptors, atol=1e-4)
+    ca, cb = on["onnx"].pair(g1, g2), on["torch"].pair(g1, g2)
+    assert abs(len(ca) - len(cb)) <= 0.02 * len(cb) and len(cb) > 100
+    common = {tuple(np.round(p, 2)) for p in ca.src} & {tuple(np.round(p, 2)) for p in cb.src}
+    assert len(common) >= 0.98 * len(cb)
+    # the export script writes an equivalent model
+    out = tmp_path / "again.onnx"
+    assert export_onnx.main(["--out", str(out)]) == 0
+    again = OnnxNet(out)
+    assert again.meta == shipped.meta
+    for a, b in zip(again(g), shipped(g)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_threshold_comes_from_config_then_weights_then_default(tmp_path):

@@ -1,6 +1,7 @@
 """``steadyframe train superpoint``: bad input gives one-line errors; a tiny run writes
 weights the channel loads (skipped without torch)."""
 
+import importlib.util
 import subprocess
 import sys
 
@@ -53,10 +54,14 @@ def test_tiny_run_writes_loadable_weights(tmp_path):
             "--adapt-images", "2", "--threads", "1")
     assert p.returncode == 0, p.stderr
     assert out.is_file() and out.with_suffix(".json").is_file()
-    ch = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(out)), device="cpu")
+    ch = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(out), deep_runtime="torch"), device="cpu")
     before = torch.load(init, weights_only=True)
     after = ch.net.state_dict()
     # trained: the weights moved from where they started
     assert any(not torch.allclose(before[k].float(), after[k].float()) for k in before)
     g = (np.random.default_rng(0).random((120, 160)) * 255).astype(np.uint8)
     assert ch.detect(g).descriptors.shape[1] == 256
+    # the default runtime runs them too (exported to ONNX on the fly)
+    if importlib.util.find_spec("onnxruntime"):
+        on_ort = SuperPointChannel(ChannelConfig(name="superpoint", weights=str(out)))
+        np.testing.assert_allclose(on_ort.heatmap(g), ch.heatmap(g), atol=1e-5)

@@ -2,11 +2,16 @@
 
 * Input: the analysis frame (already reduced by the pipeline's analysis
   scale), optionally downscaled further to ``cfg.deep_width``, padded to a
-  multiple of 8, run through :class:`~._net.SuperPointNet` under
-  ``torch.inference_mode``.
+  multiple of 8, run through the network (:mod:`._runtime`).
+* Runtime (``cfg.deep_runtime``): ``onnx`` (the default) runs the shipped ONNX
+  model (``steadyframe_superpoint_cpu.onnx``, exported from the shipped weights
+  by :mod:`.export_onnx`) in onnxruntime and needs no PyTorch; custom
+  ``weights`` may be an ``.onnx`` file, or a ``.pt`` file exported on the fly
+  (that needs PyTorch).  ``torch`` runs :class:`~._net.SuperPointNet` in
+  PyTorch under ``inference_mode`` (on CUDA when available).
 * Candidates: 3x3 local maxima of the full-resolution heatmap above
-  ``cfg.deep_threshold`` (0: the threshold stored with the weights, else
-  0.015), refined to sub-pixel by a parabola through each peak
+  ``cfg.deep_threshold`` (0: the threshold stored with the weights or the ONNX
+  model, else 0.015), refined to sub-pixel by a parabola through each peak
   and its neighbours.
 * Seed 000 §2.3, each switchable in :class:`~steadyframe.config.ChannelConfig`
   (shared with the other channels, :func:`~steadyframe.features._base.select_keypoints`):
@@ -21,21 +26,19 @@
   (``refine_window`` 15 px, moves over ``refine_max_shift`` 6 px dropped).  For unit vectors
   ``|a - b|^2 = 2 - 2 cos(a, b)``, so nearest by L2 is nearest by cosine
   similarity.
-* Runtime (``cfg.deep_runtime``): PyTorch under ``inference_mode``, or the
-  same network exported once to ONNX (in memory) and run by onnxruntime.
 * Hybrid mode (``cfg.hybrid_interval = N > 0``): the network runs on a
   keyframe every N frames; in between, the keyframe's keypoints are tracked
-  frame to frame by the ``klt`` channel (pyramidal LK + forward-backward
-  check).  When fewer than ``min(klt_min_tracks, half the keyframe's
+  frame to frame by the ``klt`` channel's tracker (pyramidal LK +
+  forward-backward check, :meth:`~steadyframe.features.klt.KltChannel.track`).  When fewer than ``min(klt_min_tracks, half the keyframe's
   keypoints)`` tracks survive, the current frame becomes a keyframe at once.
 
-Torch is imported when the channel is constructed, never at import time.
+Torch is imported only by the ``torch`` runtime and for ``.pt`` weights, never
+at import time; onnxruntime only when the channel is constructed.
 """
 
 from __future__ import annotations
 
 import os
-import pickle
 from dataclasses import replace
 from pathlib import Path
 
@@ -44,57 +47,26 @@ import numpy as np
 
 from ...config import ChannelConfig
 from ...types import Correspondences, Features, OptionError
-from .._base import CHANNELS, MIN_SIDE, FeatureChannel, as_gray, network_input, select_keypoints
+from .._base import CHANNELS, FeatureChannel, as_gray, network_input, select_keypoints
+from ._runtime import DEFAULT_THRESHOLD, ONNX_HINT, ONNX_WEIGHTS, OnnxNet, TorchNet, sample_descriptors
 
-__all__ = ["SuperPointChannel", "require_torch", "onnx_session", "DEFAULT_WEIGHTS", "INSTALL_HINT", "ONNX_HINT"]
+__all__ = ["SuperPointChannel", "require_torch", "DEFAULT_WEIGHTS", "ONNX_WEIGHTS", "INSTALL_HINT",
+           "ONNX_HINT"]
 
-#: The weights shipped with steadyframe: trained by ``train.py`` on this project's
-#: 2-core CPU with ALIKED as the teacher (docs/superpoint.md says how and what they reach).
+#: The weights shipped with steadyframe: trained by ``train.py`` on a 2-core CPU
+#: with ALIKED as the teacher (docs/superpoint.md says how and what they reach).
+#: :data:`ONNX_WEIGHTS` is the same network as ONNX, which the channel runs by default.
 DEFAULT_WEIGHTS = Path(__file__).with_name("steadyframe_superpoint_cpu.pt")
 
-INSTALL_HINT = "the superpoint channel needs PyTorch: pip install 'steadyframe[deep]'"
-ONNX_HINT = "deep_runtime='onnx' needs onnxruntime and onnx: pip install 'steadyframe[onnx]'"
+INSTALL_HINT = "{} needs PyTorch: pip install 'steadyframe[deep]'"
 
 
-def onnx_session(torch, net, threads: int | None = None):
-    """``net`` exported to ONNX (in memory, any input size) and opened in onnxruntime (CPU).
-
-    Raises OptionError with :data:`ONNX_HINT` when onnxruntime or onnx is missing.
-    """
-    try:
-        import onnx  # noqa: F401  (the exporter writes through it)
-        import onnxruntime as ort
-    except ImportError:
-        raise OptionError(ONNX_HINT) from None
-    import io
-    import warnings
-
-    buf = io.BytesIO()
-    x = torch.zeros(1, 1, 64, 64)
-    kw = dict(input_names=["image"], output_names=["semi", "desc"],
-              dynamic_axes={"image": {2: "h", 3: "w"}}, opset_version=17)
-    net = net.float().cpu().eval()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            torch.onnx.export(net, (x,), buf, dynamo=False, **kw)
-        except TypeError:  # torch < 2.5 has no ``dynamo`` switch
-            torch.onnx.export(net, (x,), buf, **kw)
-    so = ort.SessionOptions()
-    if threads:
-        so.intra_op_num_threads = int(threads)
-    # idle worker threads sleep instead of spinning: the pipeline's decode and
-    # encode threads need the cores between network runs
-    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(buf.getvalue(), so, providers=["CPUExecutionProvider"])
-
-
-def require_torch():
-    """The ``torch`` module, or OptionError with the one-line install hint."""
+def require_torch(purpose: str = "the superpoint channel's PyTorch runtime (deep_runtime='torch')"):
+    """The ``torch`` module, or OptionError with the one-line install hint for ``purpose``."""
     try:
         import torch
     except ImportError:
-        raise OptionError(INSTALL_HINT) from None
+        raise OptionError(INSTALL_HINT.format(purpose)) from None
     return torch
 
 
@@ -128,45 +100,66 @@ class SuperPointChannel(FeatureChannel):
 
     def __init__(self, cfg: ChannelConfig | None = None, *, device: str | None = None,
                  threads: int | None = None, net=None):
+        """``net``: a SuperPointNet (PyTorch) to run instead of ``cfg.weights``;
+        ``device``: the PyTorch device (``torch`` runtime; default CUDA when
+        available); ``threads``: CPU threads of the runtime."""
         cfg = cfg if cfg is not None else ChannelConfig(name=self.name)
         # Seed 000: mutual nearest neighbours (with the ratio test).
         super().__init__(replace(cfg, mutual=True))
-        torch = require_torch()
-        from ._net import DEFAULT_THRESHOLD, SuperPointNet, load_weights, weights_meta
-
-        self._torch = torch
-        if threads:
-            torch.set_num_threads(int(threads))
-        self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
-        if net is None:
-            path = self.cfg.weights or os.fspath(DEFAULT_WEIGHTS)
-            if not self.cfg.weights and not Path(path).is_file():
-                raise OptionError(f"the shipped superpoint weights are missing ({path}): reinstall steadyframe, "
-                                  "or pass weights=PATH (MagicLeap's superpoint_v1.pth or your own)")
-            if not Path(path).is_file():
-                raise OptionError(f"superpoint weights not found: {path}")
-            try:
-                state = torch.load(os.fspath(path), map_location="cpu", weights_only=True)
-                net = load_weights(SuperPointNet(), state)
-            except (ValueError, RuntimeError, OSError, pickle.UnpicklingError) as exc:
-                raise OptionError(f"cannot load superpoint weights {path}: {exc}") from None
-            meta = weights_meta(state)
-        else:
-            meta = {}
-        #: Detection threshold in use: the config's, else the weights', else 0.015.
-        self.threshold = float(self.cfg.deep_threshold or meta.get("deep_threshold", DEFAULT_THRESHOLD))
-        self._ort = None
-        if self.cfg.deep_runtime == "onnx":
+        c = self.cfg
+        stored: float | None = None
+        #: The PyTorch network (``torch`` runtime), else None.
+        self.net = None
+        if c.deep_runtime == "onnx":
             self.device = "cpu"
-            self._ort = onnx_session(torch, net, threads)
-        self.net = net.to(self.device).eval()
+            if net is None and (not c.weights or c.weights.lower().endswith(".onnx")):
+                path = c.weights or os.fspath(ONNX_WEIGHTS)
+                if not Path(path).is_file():
+                    raise OptionError(f"the shipped superpoint model is missing ({path}): reinstall steadyframe"
+                                      if not c.weights else f"superpoint weights not found: {path}")
+                self._run = OnnxNet(path, threads)
+                stored = self._run.threshold
+            else:
+                if net is None:
+                    net, stored = self._torch_net(c.weights, "running .pt superpoint weights on onnxruntime "
+                                                             "(or export them once with python -m "
+                                                             "steadyframe.features.superpoint.export_onnx)")
+                from .export_onnx import export
+
+                self._run = OnnxNet(export(net), threads)
+        else:
+            if net is None and c.weights.lower().endswith(".onnx"):
+                raise OptionError(f"{c.weights} is an ONNX model: run it with deep_runtime='onnx'")
+            torch = require_torch()
+            if threads:
+                torch.set_num_threads(int(threads))
+            if net is None:
+                net, stored = self._torch_net(c.weights or os.fspath(DEFAULT_WEIGHTS))
+            self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+            self._run = TorchNet(torch, net, self.device)
+            self.net = self._run.net
+        #: Detection threshold in use: the config's, else the weights', else 0.015.
+        self.threshold = float(c.deep_threshold or stored or DEFAULT_THRESHOLD)
         self._klt = None
-        if self.cfg.hybrid_interval > 0:
+        if c.hybrid_interval > 0:
             from ..klt import KltChannel
 
-            # The inner tracker never re-detects: re-anchoring is ours.
-            self._klt = KltChannel(replace(self.cfg, name="klt", klt_min_tracks=0))
+            self._klt = KltChannel(replace(c, name="klt"))
         self.reset()
+
+    @staticmethod
+    def _torch_net(path: str, purpose: str | None = None):
+        """(SuperPointNet, stored threshold or None) of a ``.pt`` file; needs PyTorch."""
+        if path and not Path(path).is_file():
+            if path == os.fspath(DEFAULT_WEIGHTS):
+                raise OptionError(f"the shipped superpoint weights are missing ({path}): reinstall steadyframe")
+            raise OptionError(f"superpoint weights not found: {path}")
+        if purpose:
+            require_torch(purpose)
+        from .export_onnx import load_torch_net
+
+        net, meta = load_torch_net(path)
+        return net, meta.get("deep_threshold")
 
     def __repr__(self) -> str:
         c = self.cfg
@@ -184,31 +177,22 @@ class SuperPointChannel(FeatureChannel):
 
     # -- network -------------------------------------------------------------
     def _forward(self, gray: np.ndarray):
-        """(heatmap (h, w) float32 numpy, coarse descriptor map tensor, scale) of a frame."""
-        torch = self._torch
+        """(heatmap (h, w), coarse descriptor map (256, ph/8, pw/8), scale, (pw, ph)) of a
+        frame: float32 NumPy arrays, the network input padded to (pw, ph)."""
         g, scale = network_input(gray, int(self.cfg.deep_width))
         h, w = g.shape
         ph, pw = (-h) % 8, (-w) % 8
         if ph or pw:
             g = cv2.copyMakeBorder(g, 0, ph, 0, pw, cv2.BORDER_REFLECT_101)
-        from ._net import heatmap_from_logits
-
-        x = torch.from_numpy(g).to(self.device).float().div_(255.0)[None, None]
-        with torch.inference_mode():
-            if self._ort is not None:
-                semi, desc = (torch.from_numpy(a) for a in self._ort.run(None, {"image": x.numpy()}))
-            else:
-                semi, desc = self.net(x)
-            heat = heatmap_from_logits(semi)[0, :h, :w]
-        return heat.float().cpu().numpy(), desc, scale, (g.shape[1], g.shape[0])
+        heat, desc = self._run(np.ascontiguousarray(g))
+        return np.ascontiguousarray(heat[:h, :w], np.float32), desc, scale, (g.shape[1], g.shape[0])
 
     def heatmap(self, gray: np.ndarray) -> np.ndarray:
         """Full-resolution keypoint probability map of the network's input frame."""
         return self._forward(as_gray(gray))[0]
 
     def _detect(self, gray: np.ndarray) -> Features:
-        torch = self._torch
-        heat, desc, scale, (pw, ph) = self._forward(gray)
+        heat, desc, scale, _ = self._forward(gray)
         c = self.cfg
         peak = (heat >= np.float32(self.threshold)) & (heat >= cv2.dilate(heat, np.ones((3, 3), np.uint8)))
         iy, ix = np.nonzero(peak)
@@ -224,12 +208,7 @@ class SuperPointChannel(FeatureChannel):
         idx = select_keypoints(xy_a, s, (w, h), c, gray=gray)
         if idx.size == 0:
             return self._empty_features()
-        from ._net import sample_descriptors
-
-        kp = torch.from_numpy(xy[idx]).to(desc.device)
-        with torch.inference_mode():
-            d = sample_descriptors(desc, kp, pw, ph)
-        d = d.float().cpu().numpy().astype(np.float32)
+        d = sample_descriptors(desc, xy[idx])
         return Features(np.ascontiguousarray(xy_a[idx], np.float32), s[idx], d, False)
 
     # -- stream --------------------------------------------------------------
@@ -247,17 +226,15 @@ class SuperPointChannel(FeatureChannel):
 
     def _hybrid_step(self, g: np.ndarray) -> Correspondences:
         klt, c = self._klt, self.cfg
-        if klt._prev is None or klt._prev.shape != g.shape or min(g.shape) < MIN_SIDE:
-            klt.reset()
-            klt._prev = g.copy()
-            klt._pts = self._anchor(g)
-            return Correspondences.empty(len(klt._pts))
-        corr = klt.step(g)                      # tracks prev -> g; klt._pts = survivors in g
+        if not klt.ready(g):
+            klt.seed(g, self._anchor(g))
+            return Correspondences.empty(len(klt.points))
+        corr = klt.track(g)                     # the keyframe's keypoints that survive, now in g
         self._since_anchor += 1
-        degraded = len(klt._pts) < min(c.klt_min_tracks, 0.5 * self._n_anchor)
+        degraded = len(corr.dst) < min(c.klt_min_tracks, 0.5 * self._n_anchor)
         if self._since_anchor >= c.hybrid_interval or degraded:
-            klt._pts = self._anchor(g)
-        return Correspondences(corr.src, corr.dst, len(klt._pts), corr.distance)
+            klt.seed(g, self._anchor(g))
+        return Correspondences(corr.src, corr.dst, len(klt.points), corr.distance)
 
     def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences:
         # Keyframe-to-keyframe by descriptors, whatever the hybrid setting.

@@ -1,7 +1,9 @@
 """The SuperPoint network (DeTone, Malisiewicz & Rabinovich 2018; seed 000 §2.2).
 
 Imports torch: import this module only after checking that torch is installed
-(:func:`steadyframe.features.superpoint.require_torch`).
+(:func:`steadyframe.features.superpoint.require_torch`).  Inference needs no
+torch: the channel runs the ONNX export of this network by default
+(:mod:`.export_onnx`, :mod:`._runtime`).
 
 Architecture, exactly as the original and seed 000:
 
@@ -104,8 +106,7 @@ def _unwrap(state):
 #: Key of the settings that ``train.py`` stores beside the state dict.
 META_KEY = "steadyframe"
 
-#: SuperPoint's detection threshold, for weights that store none (MagicLeap's).
-DEFAULT_THRESHOLD = 0.015
+from ._runtime import DEFAULT_THRESHOLD  # noqa: E402  (SuperPoint's 0.015, for weights that store none)
 
 
 def weights_meta(weights) -> dict:
