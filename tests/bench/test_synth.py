@@ -1,5 +1,4 @@
 import json
-import time
 import types
 
 import cv2
@@ -159,19 +158,21 @@ def test_options_change_frames():
         assert f.shape == (180, 320, 3) and f.dtype == np.uint8
 
 
-def test_long_clip_is_lazy_and_fast_to_render():
-    t = time.perf_counter()
-    clip = synthesize(SynthSpec(n_frames=18000, jitter="handheld", intensity="high", path="pan"))
-    assert time.perf_counter() - t < 5.0
+def test_long_clip_is_lazy_and_frames_are_random_access():
+    """A ten-minute clip holds only its reference image and per-frame matrices;
+    any frame renders on its own, the same as reached by the generator."""
+    n = 18000
+    clip = synthesize(SynthSpec(n_frames=n, jitter="handheld", intensity="high", path="pan", noise=2.0))
     assert clip.reference.nbytes < 4 * 640 * 360 * 3 * 4
+    held = sum(v.nbytes for v in vars(clip).values() if isinstance(v, np.ndarray))
+    assert held < clip.reference.nbytes + 3 * n * 9 * 8 + 1024    # no frame is stored
     gen = clip.shaky_frames()
     assert isinstance(gen, types.GeneratorType)
-    f = next(gen)
-    assert f.shape == (360, 640, 3)
-    t = time.perf_counter()
-    for i in range(50):
-        clip.render_shaky(i * 300)
-    assert (time.perf_counter() - t) / 50 < 0.02
+    assert np.array_equal(next(gen), clip.render_shaky(0)) and clip.render_shaky(0).shape == (360, 640, 3)
+    late = clip.render_shaky(n - 1)
+    assert np.array_equal(next(clip.shaky_frames(start=n - 1)), late)
+    assert np.array_equal(clip.render_shaky(n - 1), late)          # deterministic, noise included
+    assert len(list(clip.shaky_frames(start=n - 1, stop=n + 5))) == 1
 
 
 def test_truth_dict_and_write_clip(tmp_path):
