@@ -4,8 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
-from steadyframe.metrics import (PSNR_CAP, compare_series, edge_density, interframe_series,
-                                 itf, mse, psnr, psnr_capped, sharpness, ssim)
+from steadyframe.metrics import (PSNR_CAP, compare_series, content_region, edge_density,
+                                 interframe_series, itf, mse, psnr, psnr_capped, sharpness,
+                                 ssim)
 from steadyframe.types import InputError
 
 
@@ -141,10 +142,12 @@ def test_compare_series_default_ignores_black_border(photo):
 
 
 def test_interframe_series_auto_mask(photo):
-    a = photo.copy()
+    bright = (photo // 2 + 100).astype(np.uint8)     # no dark picture at the edges
+    a = bright.copy()
     a[:, -30:] = 0
-    s = interframe_series([a, photo], mask="auto")
+    s = interframe_series([a, bright], mask="auto")
     assert s["mse"][0] == 0.0
+    assert interframe_series([a, bright], mask=None)["mse"][0] > 0
 
 
 def test_bgr_luma_and_frame_objects():
@@ -155,3 +158,23 @@ def test_bgr_luma_and_frame_objects():
     assert sharpness(blue) == pytest.approx(sharpness(0.114 * checker))
     frame = SimpleNamespace(image=blue.astype(np.uint8), index=0)  # like steadyframe.io.Frame
     assert mse(frame, blue) == 0.0
+
+
+def test_measures_over_the_content_region_ignore_a_black_border(big_photo):
+    """The same picture with and without a black border measures the same."""
+    pic = cv2.resize(big_photo, (200, 150), interpolation=cv2.INTER_AREA)
+    pic = (pic // 2 + 90).astype(np.uint8)
+    framed = np.zeros((190, 260, 3), np.uint8)
+    framed[20:170, 30:230] = pic
+    # "auto": the picture less 3 px next to the border
+    region = content_region(framed)
+    assert region.sum() == (150 - 6) * (200 - 6) and region[23:167, 33:227].all()
+    same = np.zeros((150, 200), bool)
+    same[3:-3, 3:-3] = True
+    ref_sharp = sharpness(pic, mask=same)
+    assert sharpness(framed, mask="auto") == pytest.approx(ref_sharp, rel=1e-9)
+    assert sharpness(framed, mask=framed.max(axis=2) > 0) > 1.3 * ref_sharp  # outline counted
+    assert sharpness(framed) > 1.3 * ref_sharp
+    # Canny's hysteresis may link a few edge pixels differently near the cut
+    assert edge_density(framed, mask="auto") == pytest.approx(edge_density(pic, mask=same),
+                                                              rel=0.01)

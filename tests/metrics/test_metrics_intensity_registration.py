@@ -55,10 +55,11 @@ def test_rmscd_known_values(photo):
     c = a.astype(float)
     c[:128, :, 1] += 6
     assert rmscd(a, c) == pytest.approx(math.sqrt(18))
-    # warping fill excluded with mask="auto"
-    d = a.copy()
+    # warping fill excluded with mask="auto" (on a picture without dark edges)
+    bright = (a // 2 + 100).astype(np.uint8)
+    d = bright.copy()
     d[:, :20] = 0
-    assert rmscd(a, d, mask="auto") == 0.0 < rmscd(a, d)
+    assert rmscd(bright, d, mask="auto") == 0.0 < rmscd(bright, d)
     with pytest.raises(InputError, match="differ in size"):
         rmscd(photo, photo[:10])
 

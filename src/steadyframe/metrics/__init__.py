@@ -107,7 +107,7 @@ RANSAC 5 px, normalised to ``H[2,2] = 1``; ``A = H[:2, :2]``.
 from ._bundled import (LOW_BAND, MIN_MATCHES, MIN_MOTIONS, RANSAC_PX, SIFT_RATIO, STILL_PX,
                        bundled_scores, crop_distortion, stability_score)
 from ._border import BORDER_DARK, BORDER_FLAT, BorderTracker, border_mask
-from ._common import black_border_fraction, valid_mask
+from ._common import ERODE_PX, black_border_fraction, content_region, valid_mask
 from ._frames import (PSNR_CAP, SSIM_SIGMA, SSIM_WIN, compare_series, edge_density,
                       interframe_series, itf, mse, psnr, psnr_capped, sharpness, ssim)
 from ..intensity import (INTENSITY_BOUNDS, intensity_segments, motion_displacements,
@@ -124,7 +124,7 @@ __all__ = [
     # sequences
     "interframe_series", "itf", "compare_series",
     # borders
-    "valid_mask", "black_border_fraction", "border_mask", "BorderTracker", "BORDER_DARK",
+    "valid_mask", "black_border_fraction", "content_region", "ERODE_PX", "border_mask", "BorderTracker", "BORDER_DARK",
     "BORDER_FLAT",
     # motion intensity
     "INTENSITY_BOUNDS", "motion_intensity", "intensity_segments", "motion_displacements",

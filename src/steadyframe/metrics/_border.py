@@ -34,10 +34,13 @@ BORDER_DARK = 24
 #: Largest local standard deviation (5x5 window, luma units) of a fill.
 BORDER_FLAT = 3.0
 #: Largest share of the band just inside the picture's hull (:data:`BAND` px from
-#: the border) that may be dark and flat; beyond it the dark region is scenery.
-DARK_EDGE_SHARE = 0.3
-#: Inner and outer distance, px, of that band from the border.
+#: its outline, judged along each stretch of it) that may be dark and flat; beyond
+#: it the dark region is scenery and the pixels outside that stretch are picture.
+DARK_EDGE_SHARE = 0.2
+#: Inner and outer distance, px, of that band from the hull's outline.
 BAND = (3, 8)
+#: Half-length, px, of the stretch of outline over which the band is judged.
+BAND_REACH = 12
 #: How far the fill level may drift from earlier frames', luma units.
 FILL_DRIFT = 6.0
 
@@ -84,20 +87,26 @@ def _border_from(y: np.ndarray, cand: np.ndarray, dark: float) -> np.ndarray:
     hull = cv2.convexHull(np.concatenate(contours))
     inside = np.zeros((h, w), np.uint8)
     cv2.fillConvexPoly(inside, hull, 1)
-    border = edge_cand & (inside == 0)
-    if not border.any():
-        return border
-    # what lies just inside the picture's hull: picture (a fill ends there) or more of
-    # the same dark region (scenery that the hull merely cut)
-    b8 = border.astype(np.uint8)
-    near = cv2.dilate(b8, np.ones((2 * BAND[0] + 1,) * 2, np.uint8))
-    far = cv2.dilate(b8, np.ones((2 * BAND[1] + 1,) * 2, np.uint8))
-    band = (far > 0) & (near == 0) & (inside > 0)
-    if band.any() and (band & cand).sum() > DARK_EDGE_SHARE * band.sum():
+    outside = inside == 0
+    if not (edge_cand & outside).any():
         return np.zeros((h, w), bool)
-    # accepted: everything outside the picture's hull is fill (ringing next to the
+    # what lies just inside the picture's hull, next to each stretch of its outline:
+    # picture (a fill stops there) or more of the same dark region (scenery that the
+    # hull merely cut off) -- decided locally, so a fill beside dark scenery survives
+    outline = np.full((h, w), 255, np.uint8)
+    cv2.polylines(outline, [hull], True, 0, 1)
+    dist, label = cv2.distanceTransformWithLabels(outline, cv2.DIST_L2, 3,
+                                                  labelType=cv2.DIST_LABEL_PIXEL)
+    band = (inside > 0) & (dist >= BAND[0]) & (dist <= BAND[1])
+    k = (2 * BAND_REACH + 1,) * 2
+    n_band = cv2.boxFilter(band.astype(np.float32), -1, k, normalize=False)
+    n_dark = cv2.boxFilter((band & cand).astype(np.float32), -1, k, normalize=False)
+    on_line = np.flatnonzero(outline.ravel() == 0)
+    scenery_at = n_dark.ravel()[on_line] > DARK_EDGE_SHARE * np.maximum(n_band.ravel()[on_line], 1)
+    scenery = np.concatenate([[False], scenery_at])[label]
+    # accepted stretches: everything outside the hull is fill (ringing next to the
     # picture's edge included), as long as it is dark
-    return (inside == 0) & (y <= dark)
+    return outside & (y <= dark) & ~scenery
 
 
 def border_mask(frame, *, dark: float = BORDER_DARK, flat: float = BORDER_FLAT,

@@ -10,7 +10,11 @@ from scipy import ndimage
 
 from ..types import InputError
 
-__all__ = ["valid_mask", "black_border_fraction"]
+__all__ = ["valid_mask", "black_border_fraction", "content_region", "ERODE_PX"]
+
+#: Pixels given up next to a border by :func:`content_region` (the outline of a
+#: fill, and the pixels a warp blended with it, must not count as picture).
+ERODE_PX = 3
 
 #: ITU-R BT.601 luma weights in channel order B, G, R: colour frames are BGR,
 #: the order :mod:`steadyframe.io` yields (``Y = 0.299 R + 0.587 G + 0.114 B``).
@@ -94,19 +98,58 @@ def check_mask(mask, shape: tuple[int, ...], name: str = "mask") -> np.ndarray:
 
 def resolve_mask(mask, a: np.ndarray, b: np.ndarray | None = None,
                  threshold: float = 8) -> np.ndarray | None:
-    """``None`` -> None; ``"auto"`` -> valid_mask(a) & valid_mask(b); array -> checked."""
+    """``None`` -> None; ``"auto"`` -> :func:`content_region` of the frames; array -> checked."""
     if mask is None:
         return None
     if isinstance(mask, str):
         if mask != "auto":
             raise InputError(f"mask must be None, 'auto' or a boolean array, got {mask!r}")
-        m = valid_mask(a, threshold)
-        if b is not None:
-            m &= valid_mask(b, threshold)
+        m = content_region(a) if b is None else content_region(a, b)
         if not m.any():
-            raise InputError("mask='auto' selects no pixels: frames are entirely black border")
+            raise InputError("mask='auto' selects no pixels: frames are entirely border")
         return m
     return check_mask(mask, a.shape)
+
+
+def content_region(*frames_or_masks, erode_px: int = ERODE_PX) -> np.ndarray:
+    """Pixels that are picture in every one of the given frames, eroded.
+
+    Each argument is a frame -- its border fill is found by
+    :func:`steadyframe.metrics.border_mask` (flat, dark, edge-connected,
+    border-shaped; robust to compression, not fooled by dark scenery) -- or an
+    (H, W) bool validity mask used as given (True = picture, e.g. the
+    renderer's coverage).  The intersection is eroded by ``erode_px`` pixels
+    (frame edges excepted), so that measures with a spatial support (Laplacian,
+    Canny, SSIM windows) do not see the border's outline.
+
+    Returns
+    -------
+    (H, W) bool
+        True = measure here; may be all False (everything is border).
+    """
+    from ._border import border_mask
+
+    if not frames_or_masks:
+        raise InputError("content_region needs at least one frame or mask")
+    out = None
+    for i, x in enumerate(frames_or_masks):
+        arr = np.asarray(x)
+        if arr.dtype == bool and arr.ndim == 2:
+            v = arr
+        else:
+            v = ~border_mask(as_frame(x, f"frame {i}"))
+        if out is None:
+            out = v.copy()
+        elif v.shape != out.shape:
+            raise InputError(f"content_region: argument {i} is {v.shape[1]}x{v.shape[0]}, "
+                             f"argument 0 is {out.shape[1]}x{out.shape[0]}")
+        else:
+            out &= v
+    if erode_px > 0 and not out.all():
+        k = np.ones((2 * int(erode_px) + 1,) * 2, np.uint8)
+        out = cv2.erode(out.astype(np.uint8), k, borderType=cv2.BORDER_CONSTANT,
+                        borderValue=1) > 0
+    return out
 
 
 def valid_mask(frame, threshold: float = 8) -> np.ndarray:

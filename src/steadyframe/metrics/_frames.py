@@ -62,8 +62,9 @@ def mse(a, b, mask=None) -> float:
     a, b : (H, W) or (H, W, 3) array
         Frames of the same shape, any numeric dtype; values are used as they are.
     mask : None, "auto" or (H, W) bool array
-        Pixels to include (True = include). ``"auto"`` excludes the black border
-        of either frame (see :func:`valid_mask`). None uses every pixel.
+        Pixels to include (True = include). ``"auto"`` keeps the picture of both
+        frames, border fill excluded and eroded by 3 px (see
+        :func:`content_region`). None uses every pixel.
 
     Returns
     -------
@@ -186,7 +187,8 @@ def edge_density(frame, low: float = 100, high: float = 200, mask=None) -> float
     The frame's luma is rounded to uint8 (0-255 scale) and passed to
     ``cv2.Canny(gray, low, high)`` (3x3 Sobel aperture, L1 gradient norm,
     hysteresis thresholds ``low`` < ``high``). Sharper, less blurred frames
-    have more edge pixels (seed 001's "edginess").
+    have more edge pixels (the "edginess" of "Feature Matching-Based Algorithm: A Comprehensive
+    Comparative Analysis for Video Stabilization").
 
     Parameters
     ----------
@@ -298,7 +300,8 @@ def itf(frames: Iterable, data_range: float = 255, cap: float | None = PSNR_CAP,
         mask=None) -> float:
     """Interframe transformation fidelity: mean PSNR of consecutive frames.
 
-    ``ITF = 1/(N-1) * sum_{k=1}^{N-1} PSNR(frame_k, frame_{k+1})`` (seed 003),
+    ``ITF = 1/(N-1) * sum_{k=1}^{N-1} PSNR(frame_k, frame_{k+1})`` ("Video
+    Stabilization for Aerial Video Surveillance"),
     with each PSNR first limited to ``cap`` dB so that identical consecutive
     frames (PSNR = inf) do not make the mean infinite. Higher is steadier.
 
@@ -331,7 +334,8 @@ def compare_series(stabilized: Iterable, original: Iterable, mask="auto",
     """MSE, PSNR and SSIM between each stabilized frame and its original.
 
     Frame ``i`` of the result compares ``stabilized[i]`` with ``original[i]``
-    (seed 000's "stabilized vs original" curves). Both iterables are streamed
+    (the "stabilized vs original" curves of the dual-channel mine-rescue
+    stabilizer's evaluation). Both iterables are streamed
     in lock-step.
 
     Parameters

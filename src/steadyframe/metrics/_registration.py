@@ -14,7 +14,8 @@ import cv2
 import numpy as np
 
 from ..types import InputError
-from ._common import as_frame, check_mask, check_pair, resolve_mask, valid_mask
+from ._border import border_mask
+from ._common import as_frame, check_mask, check_pair, resolve_mask
 
 __all__ = ["CORNER_TOL_PX", "IDENTITY_PX", "rmscd", "corner_error", "register_pair",
            "registration_stats"]
@@ -43,9 +44,9 @@ def rmscd(reference, registered, mask=None) -> float:
     reference, registered : (H, W) or (H, W, 3) array
         Same shape; ``registered`` is the test frame warped onto the reference.
     mask : None, "auto" or (H, W) bool array
-        Pixels compared. ``"auto"`` keeps the pixels that are content in both
-        frames (drops the black fill that warping leaves, see
-        :func:`valid_mask`); None compares every pixel.
+        Pixels compared. ``"auto"`` keeps the pixels that are picture in both
+        frames (drops the fill that warping leaves, see
+        :func:`content_region`); None compares every pixel.
 
     Returns
     -------
@@ -115,7 +116,7 @@ def register_pair(reference, test, motion, *, reference_valid=None, test_valid=N
     reference, test : (H, W) or (H, W, 3) arrays of one shape
     motion : (3, 3) array-like
     reference_valid, test_valid : (H, W) bool arrays, optional
-        Picture pixels of each frame; default :func:`valid_mask` of the frame.
+        Picture pixels of each frame; default: not :func:`border_mask` of the frame.
     erode_px : int
         Erosion of both masks, pixels.
     min_overlap : float
@@ -133,9 +134,10 @@ def register_pair(reference, test, motion, *, reference_valid=None, test_valid=N
     ref, tst = check_pair(reference, test, ("reference", "test"))
     M = np.asarray(motion, np.float64).reshape(3, 3)
     h, w = ref.shape[:2]
-    rv = valid_mask(ref) if reference_valid is None else check_mask(reference_valid, ref.shape,
-                                                                    "reference_valid")
-    tv = valid_mask(tst) if test_valid is None else check_mask(test_valid, tst.shape, "test_valid")
+    rv = ~border_mask(ref) if reference_valid is None else check_mask(reference_valid, ref.shape,
+                                                                      "reference_valid")
+    tv = ~border_mask(tst) if test_valid is None else check_mask(test_valid, tst.shape,
+                                                                 "test_valid")
     k = np.ones((2 * int(erode_px) + 1,) * 2, np.uint8)
 
     def eroded(m):
