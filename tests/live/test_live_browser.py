@@ -59,7 +59,10 @@ def test_page_renders_both_streams_and_switches_channel(tmp_path):
         assert st["streams"][name]["frames_sent"] >= 2, st["streams"]
     # the switch took effect on the live pipeline
     assert st["channel"] == "orb" and st["rebuilds"] >= 1
-    assert st["http_denied"] == 0  # the page passed its token on every request
+    # only the first load carried the token (in its URL); the streams, the WebSocket and the switch were
+    # authorized by the cookie it set, and the page's figures came over the WebSocket, not by polling
+    assert st["http_denied"] == 0
+    assert st["ws_opened"] >= 1
     # the screenshot shows the page with pictures in it, not a blank page
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[1] == 1280

@@ -115,6 +115,8 @@ def test_page_stats_snapshot_and_settings(served):
     s, srv, base = served
     status, body, hdr = get(base + "/?token=s3cret")
     assert status == 200 and b"stabilized" in body.lower() and hdr["Content-Type"].startswith("text/html")
+    assert b"new WebSocket(" in body and b"setInterval" not in body and b"/api/stats" not in body  # no polling
+    assert b"frame-ancestors 'none'" in hdr["Content-Security-Policy"].encode() and hdr["X-Frame-Options"] == "DENY"
     deadline = time.monotonic() + 5
     while s.frames_processed < 10 and time.monotonic() < deadline:
         time.sleep(0.05)

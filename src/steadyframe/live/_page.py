@@ -132,7 +132,12 @@ _PAGE = r"""<!doctype html>
     return fetch("/api/settings", {method: "POST", headers: {"Content-Type": "application/json"},
                                    body: JSON.stringify(body), credentials: "same-origin"})
       .then(function (r) { return r.json().then(function (j) { if (!r.ok) throw new Error(j.error || r.status); return j; }); })
-      .then(function (j) { msg("now " + j.channel + ", strength " + j.strength); return j; })
+      .then(function (j) {
+        msg("now " + j.channel + ", strength " + j.strength);
+        $("channel").textContent = j.channel;
+        buttons.forEach(function (b) { b.classList.toggle("active", b.dataset.channel === j.channel); });
+        return j;
+      })
       .catch(function (e) { msg(String(e.message || e), true); });
   }
   window.setChannel = function (name) { return post({channel: name}); };

@@ -308,6 +308,7 @@ class LiveServer:
         self.denied = 0
         self.refused = 0
         self.dropped = 0
+        self.ws_opened = 0
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -403,24 +404,30 @@ class LiveServer:
         loop = asyncio.get_running_loop()
         while True:
             await asyncio.sleep(0.25)
-            now = loop.time()
-            for handler, c in list(self._conns.items()):
-                t = handler.transport
-                if t is None or t.is_closing():
-                    continue
-                if not c.served and now - c.opened > self.request_timeout:
-                    self.dropped += 1
-                    t.abort()
-                    continue
-                buf = t.get_write_buffer_size()
-                if buf == 0 or buf < c.last_buffer:
-                    c.last_progress = now
-                elif now - c.last_progress > self.write_timeout:
-                    log.info("dropping a client that has not read for %.0f s", self.write_timeout)
-                    self.dropped += 1
-                    t.abort()
-                    continue
-                c.last_buffer = buf
+            try:
+                self._sweep(loop.time())
+            except Exception:  # never let the watchdog die
+                log.exception("operator server watchdog")
+
+    def _sweep(self, now: float) -> None:
+        """Abort connections past their request deadline, or whose unsent output has not shrunk."""
+        for handler, c in list(self._conns.items()):
+            t = handler.transport
+            if t is None or t.is_closing():
+                continue
+            if not c.served and now - c.opened > self.request_timeout:
+                self.dropped += 1
+                t.abort()
+                continue
+            buf = t.get_write_buffer_size()
+            if buf == 0 or buf < c.last_buffer:
+                c.last_progress = now
+            elif now - c.last_progress > self.write_timeout:
+                log.info("dropping a client that has not read for %.0f s", self.write_timeout)
+                self.dropped += 1
+                t.abort()
+                continue
+            c.last_buffer = buf
 
     async def _broadcast(self) -> None:
         """Push the live figures to every WebSocket client; a client still behind skips a round."""
@@ -430,8 +437,10 @@ class LiveServer:
                 continue
             try:
                 text = await self._workers.call(self._stats_text)
-            except Exception as exc:
-                log.debug("stats: %s", exc)
+            except Busy:
+                continue
+            except Exception:
+                log.exception("operator server: figures failed")
                 continue
             for ws, transport in list(self._ws.items()):
                 if ws.closed or transport is None or transport.is_closing():
@@ -454,6 +463,7 @@ class LiveServer:
         s["http_dropped"] = self.dropped
         s["http_connections"] = len(self._conns)
         s["ws_clients"] = len(self._ws)
+        s["ws_opened"] = self.ws_opened
         return _finite(s)
 
     def _stats_text(self) -> str:
@@ -606,6 +616,7 @@ class LiveServer:
         if not ws.can_prepare(request).ok:
             return self._json(400, {"error": "expected a WebSocket handshake"})
         await ws.prepare(request)
+        self.ws_opened += 1
         self._ws[ws] = request.transport
         try:
             await ws.send_str(await self._workers.call(self._stats_text))
