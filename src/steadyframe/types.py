@@ -167,12 +167,16 @@ class MotionFit:
         Empty on success.
     rmse : float
         Root-mean-square reprojection error of the inliers, pixels (NaN on failure).
+    moving : int
+        Correspondences dropped by moving-object rejection before fitting
+        (they follow another motion than the background); 0 when it is off.
     """
 
     matrix: np.ndarray | None
     inliers: np.ndarray
     reason: str = ""
     rmse: float = float("nan")
+    moving: int = 0
 
     def __bool__(self) -> bool:
         return self.matrix is not None

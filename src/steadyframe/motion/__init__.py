@@ -2,7 +2,8 @@
 
 Models (:mod:`.models`) are small objects holding a 3x3 float64 matrix that
 maps previous-frame points onto current-frame points.  :func:`fit_motion` is
-the entry point the pipeline calls: moving-object rejection (optional), a
+the entry point the pipeline calls: moving-object rejection by spatially spread consensus
+(optional; :class:`MotionPrior` carries what it learns across frames), a
 named robust estimator from :data:`ESTIMATORS`, inlier and plausibility
 checks, and a :class:`~steadyframe.types.MotionFit`.  :func:`align_direct` is
 the feature-free fallback (phase correlation + ECC).
@@ -14,6 +15,7 @@ import math
 
 import numpy as np
 
+from .consensus import MotionPrior, background_consensus, motion_prior
 from .direct import align_direct
 from .estimators import ESTIMATORS, fit_motion, reject_moving
 from .models import (
@@ -33,6 +35,9 @@ __all__ = [
     "ESTIMATORS",
     "fit_motion",
     "reject_moving",
+    "background_consensus",
+    "MotionPrior",
+    "motion_prior",
     "align_direct",
     "ransac",
     "MotionModel",

@@ -44,6 +44,7 @@ from .._registry import Registry
 from ..config import FitConfig
 from ..types import MotionFit, OptionError
 from .acontrario import acontrario as _acontrario
+from .consensus import background_consensus
 from .rigid2pt import DEFAULT_ITERATIONS as _R2_K, DEFAULT_THRESHOLD as _R2_THR, rigid2pt as _rigid2pt
 from .models import MODELS, FailedEstimation, Homography, Similarity, Affine, _points
 from .ransac import _refit, ransac
@@ -192,33 +193,24 @@ def _est_lstsq(src, dst, model, cfg, rng, frame_size):
     return Estimate(m, np.ones(len(src), bool), {"backend": "lstsq"})
 
 
-# --- moving-object rejection (seed 003) ------------------------------------------
+# --- moving-object rejection -------------------------------------------------
 
-def reject_moving(src, dst, threshold: float) -> np.ndarray:
-    """Mask of pairs that move with the dominant motion (seed 003).
+def reject_moving(src, dst, threshold: float, *, prior=None, frame_size=None,
+                  model: str = "similarity", rng=None) -> np.ndarray:
+    """Mask of pairs that move with the background (moving-object rejection).
 
-    The dominant motion is the per-axis median displacement ``dst - src``
-    (robust to up to half the pairs moving otherwise); pairs whose
-    displacement differs from it by more than ``threshold`` pixels
-    (Euclidean) are dropped (False).  Non-finite pairs are always False.
-    ``threshold <= 0`` keeps every finite pair.  Rotation and zoom make the
-    displacement vary across the frame, so ``threshold`` must exceed that
-    spread (seed 003 assumes moving objects are much faster than the camera).
+    The background is the motion whose support is spread over the most of
+    the frame, the camera's recent motion ``prior`` (see :func:`fit_motion`)
+    helping to tell it from an object of comparable spread
+    (:func:`~steadyframe.motion.consensus.background_consensus`); pairs whose
+    residual from it (``model`` refit on its support) exceeds ``threshold``
+    pixels are dropped (False).  Non-finite pairs are always False.
+    ``threshold <= 0`` keeps every finite pair.  ``threshold`` must stay
+    under about half the relative speed of the objects to reject (above it a
+    compromise motion can fit both) and above the matching noise.
     """
-    s = _points(src)
-    d = _points(dst)
-    if s.shape != d.shape:
-        raise ValueError(f"src {s.shape} and dst {d.shape} differ")
-    disp = d - s
-    ok = np.isfinite(disp).all(axis=1)
-    if not ok.any():
-        return ok
-    if threshold <= 0:
-        return ok
-    med = np.median(disp[ok], axis=0)
-    dev = np.full(len(disp), np.inf)
-    dev[ok] = np.hypot(disp[ok, 0] - med[0], disp[ok, 1] - med[1])
-    return dev <= threshold
+    return background_consensus(src, dst, threshold, model=model, prior=prior,
+                                frame_size=frame_size, rng=rng).mask
 
 
 # --- entry point -------------------------------------------------------------------
@@ -247,7 +239,7 @@ def _plausibility(matrix: np.ndarray, cfg: FitConfig, frame_size) -> str:
     return ""
 
 
-def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None) -> MotionFit:
+def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None, prior=None) -> MotionFit:
     """Fit ``cfg.model`` to point pairs with ``cfg.estimator``.
 
     Parameters
@@ -262,13 +254,22 @@ def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None) -> Motion
     frame_size : (width, height), optional
         Enables the plausibility checks (centre shift ``> cfg.max_shift`` x
         diagonal, scale outside ``[0.5, 2]``) and gives the a-contrario
-        estimator its image area.
+        estimator its image area (and the moving-object rejection its grid).
+    prior : MotionPrior, (3, 3) array-like, sequence of (3, 3), or None
+        The camera's recent frame-to-frame motion, used only by moving-object
+        rejection (``cfg.reject_moving > 0``) to tell the background from an
+        object of comparable spread.  Best a
+        :class:`~steadyframe.motion.consensus.MotionPrior` kept for the
+        stream (it also remembers the object's motion relative to the
+        background over the frames); a motion, or recent motions (their
+        median), give a one-frame prior; None lets the spread alone decide.
 
     Returns
     -------
     MotionFit
         ``matrix`` 3x3 float64 mapping src onto dst, ``inliers`` over all N
-        input pairs, ``rmse`` of the inliers.  Failures are falsy with a
+        input pairs, ``rmse`` of the inliers, ``moving`` the pairs dropped by
+        moving-object rejection.  Failures are falsy with a
         reason: ``"too few correspondences: 5 < 12"``, ``"too few inliers: 7 <
         12"``, ``"implausible motion: ..."``, or the estimator's own reason.
 
@@ -298,18 +299,21 @@ def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None) -> Motion
     n_ok = int(np.count_nonzero(ok))
     if n_ok < need:
         return MotionFit.failed(f"too few correspondences: {n_ok} < {need}", n)
+    if rng is None:
+        rng = np.random.default_rng(cfg.seed)
+    elif not isinstance(rng, np.random.Generator):
+        rng = np.random.default_rng(rng)
+    n_moving = 0
     if cfg.reject_moving > 0:
-        ok &= reject_moving(s, d, cfg.reject_moving)
+        ok &= reject_moving(s, d, cfg.reject_moving, prior=prior, frame_size=frame_size,
+                            model=cfg.model, rng=rng)
         n_kept = int(np.count_nonzero(ok))
+        n_moving = n_ok - n_kept
         if n_kept < need:
             return MotionFit.failed(
                 f"too few correspondences: {n_kept} < {need} after moving-object rejection", n)
     idx = np.flatnonzero(ok)
     vs, vd = s[idx], d[idx]
-    if rng is None:
-        rng = np.random.default_rng(cfg.seed)
-    elif not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
     try:
         res = est(vs, vd, cfg.model, cfg, rng, frame_size)
     except OptionError:
@@ -337,4 +341,4 @@ def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None) -> Motion
             return MotionFit.failed(why, n)
     r = model.residuals(s[inliers], d[inliers])
     rmse = float(np.sqrt(np.mean(r * r))) if r.size else float("nan")
-    return MotionFit(matrix, inliers, "", rmse)
+    return MotionFit(matrix, inliers, "", rmse, moving=n_moving)
