@@ -189,3 +189,17 @@ def test_page_buttons_come_from_the_channel_registry(served):
     assert [c["name"] for c in doc["channels"]] == CHANNELS.names()
     assert all(c["available"] for c in doc["channels"] if c["name"] in ("klt", "orb"))
     assert doc["current"] == "klt"
+
+
+def test_allowed_hosts_add_names_to_the_host_allowlist():
+    _, frames, _ = shaky(160)
+    s = LiveSession(SimulatedCamera(frames, FPS))
+    srv = LiveServer(s, "127.0.0.1", 0, token=None, allowed_hosts=["Robot.Local"]).start()
+    base = f"http://127.0.0.1:{srv.port}"
+    try:
+        assert get(base + "/favicon.ico", headers={"Host": f"robot.local:{srv.port}"})[0] == 204
+        assert get(base + "/", headers={"Host": f"robot.local:{srv.port}"})[0] == 200  # no token: loopback only
+        assert get(base + "/", headers={"Host": f"robot.local.evil.example:{srv.port}"})[0] == 403
+        assert get(base + "/", headers={"Host": "other.local"})[0] == 403
+    finally:
+        srv.close()
