@@ -20,7 +20,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -279,16 +278,6 @@ def _csv_cell(v) -> Any:
     return v
 
 
-def _new_file_mode(path: Path) -> int:
-    """The mode a plain ``open(path, "w")`` would give: the existing file's, else 0666 less the umask."""
-    try:
-        return path.stat().st_mode & 0o7777
-    except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
-
-
 def write_log(path: str | os.PathLike, log: TransformsLog) -> Path:
     """Write ``log`` to ``path`` (format by extension: ``.csv`` or JSON lines), atomically.
 
@@ -296,37 +285,32 @@ def write_log(path: str | os.PathLike, log: TransformsLog) -> Path:
     renamed onto it); its mode follows the umask (an existing file keeps its
     mode).  OutputError (one line) when it cannot be written.
     """
+    from .io._atomic import atomic_path  # the video stack only when a log is written
+
     path = Path(path)
     header = dict(log.header, format=FORMAT, version=FORMAT_VERSION)
     if not path.parent.is_dir():
         raise OutputError(f"cannot write transforms log {path}: directory {path.parent} does not exist")
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".part{path.suffix}", dir=path.parent)
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
-            if path.suffix.lower() == ".csv":
-                f.write("# " + json.dumps(_json_value(header), default=str) + "\n")
-                scalars, mats = _CSV_SCALARS, _CSV_MATS
-                w = csv.writer(f)
-                w.writerow(scalars + [f"{m}_{k}" for m in mats for k in range(9)])
-                for row in _rows(log):
-                    w.writerow([_csv_cell(row[c]) for c in scalars] + [v for m in mats for v in row[m]])
-                if log.summary:
-                    f.write("# summary " + json.dumps(_json_value(log.summary), default=str) + "\n")
-            else:
-                f.write(json.dumps(_json_value(header), default=str) + "\n")
-                for row in _rows(log):
-                    f.write(json.dumps(row, default=str) + "\n")
-                if log.summary:
-                    f.write(json.dumps({"summary": _json_value(log.summary)}, default=str) + "\n")
-        os.chmod(tmp, _new_file_mode(path))
-        os.replace(tmp, path)
-        tmp = None
-    except OSError as e:
-        raise OutputError(f"cannot write transforms log {path}: {e.strerror or e}") from None
-    finally:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
+    with atomic_path(path, "transforms log") as tmp:
+        try:
+            with open(tmp, "w", newline="", encoding="utf-8") as f:
+                if path.suffix.lower() == ".csv":
+                    f.write("# " + json.dumps(_json_value(header), default=str) + "\n")
+                    scalars, mats = _CSV_SCALARS, _CSV_MATS
+                    w = csv.writer(f)
+                    w.writerow(scalars + [f"{m}_{k}" for m in mats for k in range(9)])
+                    for row in _rows(log):
+                        w.writerow([_csv_cell(row[c]) for c in scalars] + [v for m in mats for v in row[m]])
+                    if log.summary:
+                        f.write("# summary " + json.dumps(_json_value(log.summary), default=str) + "\n")
+                else:
+                    f.write(json.dumps(_json_value(header), default=str) + "\n")
+                    for row in _rows(log):
+                        f.write(json.dumps(row, default=str) + "\n")
+                    if log.summary:
+                        f.write(json.dumps({"summary": _json_value(log.summary)}, default=str) + "\n")
+        except OSError as e:
+            raise OutputError(f"cannot write transforms log {path}: {e.strerror or e}") from None
     return path
 
 

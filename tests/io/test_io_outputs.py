@@ -99,3 +99,64 @@ def test_unwritable_folder(clip, tmp_path):
 def test_unknown_kind_is_a_programming_error(clip, tmp_path):
     with pytest.raises(ValueError, match="unknown output kind"):
         check_outputs(clip, {"movie": tmp_path / "o.mp4"})
+
+
+# ------------------------------------------------------------- atomic_path
+
+
+def test_atomic_path_replaces_on_success_only(tmp_path):
+    from steadyframe.io import atomic_path
+
+    target = tmp_path / "fig.png"
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target, "plot") as tmp:
+            assert tmp.parent == tmp_path and tmp.suffix == ".png" and tmp.name.startswith(".fig.")
+            tmp.write_bytes(b"half")
+            raise RuntimeError("renderer crashed")
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]
+    with atomic_path(target, "plot") as tmp:
+        tmp.unlink()  # a library that replaces the file instead of writing into it
+        tmp.write_bytes(b"new")
+    assert target.read_bytes() == b"new"
+    assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]
+
+
+def test_atomic_path_mode_follows_the_umask(tmp_path):
+    from steadyframe.io import atomic_path
+
+    old = os.umask(0o027)
+    try:
+        with atomic_path(tmp_path / "a.svg") as tmp:
+            tmp.write_text("<svg/>")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.svg").stat().st_mode & 0o777 == 0o640
+
+
+def test_atomic_path_does_not_follow_a_planted_link(tmp_path):
+    """A link planted where a temporary name could be guessed is never written through."""
+    from steadyframe.io import atomic_path
+
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"keep")
+    for name in (".r.part.html", "r.html.tmp", ".r.html.tmp"):
+        os.symlink(victim, tmp_path / name)
+    with atomic_path(tmp_path / "r.html", "report") as tmp:
+        tmp.write_text("<html></html>")
+    assert victim.read_bytes() == b"keep"
+    assert (tmp_path / "r.html").read_text() == "<html></html>" and not (tmp_path / "r.html").is_symlink()
+
+
+def test_atomic_path_errors_are_one_line(tmp_path):
+    from steadyframe.io import atomic_path
+
+    with pytest.raises(OutputError) as ei:
+        with atomic_path(tmp_path / "missing" / "x.png", "plot"):
+            pass
+    assert "plot" in str(ei.value) and "\n" not in str(ei.value)
+    with pytest.raises(OutputError, match="nothing was written"):
+        with atomic_path(tmp_path / "x.png", "plot") as tmp:
+            tmp.unlink()
+    assert list(tmp_path.iterdir()) == []

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from ..types import InputError, OptionError, OutputError
+from ._atomic import new_file_mode
 from ._frame import Frame
 
 __all__ = ["VideoSink", "check_output_path", "write_frames", "CODECS"]
@@ -487,13 +488,7 @@ class VideoSink:
     def _set_mode(self, tmp: str) -> None:
         # mkstemp makes 0600 files; give the result the mode a plain open() would.
         try:
-            if self.path.exists():
-                mode = self.path.stat().st_mode & 0o7777
-            else:
-                umask = os.umask(0)
-                os.umask(umask)
-                mode = 0o666 & ~umask
-            os.chmod(tmp, mode)
+            os.chmod(tmp, new_file_mode(self.path))
         except OSError:
             pass
 
