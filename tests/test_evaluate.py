@@ -6,6 +6,7 @@ import json
 import math
 
 import av
+import cv2
 import numpy as np
 import pytest
 
@@ -25,9 +26,9 @@ def no_nan(text: str):
     return json.loads(text, parse_constant=bad)
 
 
-def write_video(path, frames, fps=30):
+def write_video(path, frames, fps=30, options=None):
     with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=fps)
+        s = c.add_stream("libx264", rate=fps, options=options or {})
         s.width, s.height, s.pix_fmt = frames[0].shape[1], frames[0].shape[0], "yuv420p"
         for f in frames:
             for p in s.encode(av.VideoFrame.from_ndarray(f, format="bgr24")):
@@ -65,6 +66,8 @@ def test_stabilized_is_steadier_than_shaky(full):
     assert r["motion"]["intensity"] == "high"
     j = full["residual_jitter"]
     assert j["video_px"] < j["reference_px"] and j["removed_pct"] > 50
+    # measured on the frames themselves, not taken from the stabilizer's own path
+    assert v["output_motion"]["roughness_px"] < 0.5 * r["output_motion"]["roughness_px"]
 
 
 def test_documented_keys_and_no_nan(full):
@@ -74,9 +77,10 @@ def test_documented_keys_and_no_nan(full):
                         "residual_jitter", "per_frame", "flags", "seconds"}
     for clip in ("video", "reference"):
         c = doc[clip]
-        assert set(c) >= {"interframe", "itf_db", "itf_content_db", "edge_density_mean",
+        assert set(c) >= {"interframe", "itf_db", "itf_whole_frame_db", "edge_density_mean",
                           "sharpness_mean", "black_border_mean", "black_border_max", "motion",
-                          "registration", "textured"}
+                          "registration", "output_motion", "textured"}
+        assert set(c["output_motion"]) == {"roughness_px", "hf_jitter_px", "failed_pairs"}
         assert set(c["interframe"]) >= {"pairs", "mse_mean", "psnr_mean_db", "ssim_mean"}
         assert set(c["motion"]) >= {"mean_displacement_px", "intensity", "segments", "segment_frames"}
         assert c["motion"]["segments"] and len(c["motion"]["segments"]) == math.ceil(29 / 30)
@@ -167,3 +171,61 @@ def test_bad_options(small):
         evaluate(small["stab"], max_frames=1)
     with pytest.raises(OptionError):
         evaluate(small["stab"], segment=0)
+
+
+def _textured(h=144, w=256, seed=0):
+    rng = np.random.default_rng(seed)
+    base = rng.integers(40, 215, (h // 8, w // 8, 3)).astype(np.uint8)
+    return cv2.resize(base, (w, h), interpolation=cv2.INTER_CUBIC)
+
+
+def test_steady_clip_registers_reliably(tmp_path):
+    """Already-registered frames are correct registrations, not failures."""
+    pic = _textured()
+    rng = np.random.default_rng(1)
+    frames = [np.clip(pic.astype(int) + rng.integers(-2, 3, pic.shape), 0, 255).astype(np.uint8)
+              for _ in range(12)]
+    still = write_video(tmp_path / "still.mp4", frames)
+    reg = evaluate(still, bundled=False)["video"]["registration"]
+    assert reg["reliability"] == 1.0
+    assert reg["already_registered"] >= 9
+
+
+def test_a_black_border_does_not_change_the_image_measures(tmp_path):
+    pic = _textured(seed=2)
+    plain, framed = [], []
+    for k in range(8):
+        f = np.roll(pic, 2 * k, axis=1)
+        g = np.zeros((176, 304, 3), np.uint8)
+        g[16:160, 24:280] = f
+        plain.append(np.ascontiguousarray(g[16:160, 24:280]))
+        framed.append(g)
+    lossless = {"qp": "0"}   # the same picture in both files, to the pixel
+    a = evaluate(write_video(tmp_path / "a.mp4", plain, options=lossless), bundled=False)["video"]
+    b = evaluate(write_video(tmp_path / "b.mp4", framed, options=lossless), bundled=False)["video"]
+    assert b["black_border_mean"] == pytest.approx(1 - 144 * 256 / (176 * 304), abs=0.01)
+    assert a["black_border_mean"] < 0.005
+    assert b["sharpness_mean"] == pytest.approx(a["sharpness_mean"], rel=0.01)
+    assert b["edge_density_mean"] == pytest.approx(a["edge_density_mean"], rel=0.01)
+    assert b["itf_db"] == pytest.approx(a["itf_db"], abs=0.05)
+    assert b["interframe"]["ssim_mean"] == pytest.approx(a["interframe"]["ssim_mean"], abs=1e-3)
+
+
+def test_memory_does_not_grow_with_the_clip(tmp_path):
+    """Peak memory is a window of frames, not frames x clip length."""
+    import tracemalloc
+
+    def clip(n):
+        return make_clip(tmp_path / f"m{n}", size=(320, 180), n_frames=n, path="pan",
+                         jitter="vibration", intensity="medium", seed=4)
+
+    short, long = clip(12), clip(36)
+    evaluate(short["shaky"], short["ideal"], bundled=False)       # imports, caches
+    peaks = []
+    for c in (short, long):
+        tracemalloc.start()
+        evaluate(c["shaky"], c["ideal"], bundled=False)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    frame = 320 * 180 * 3
+    assert peaks[1] < 1.25 * peaks[0] + 2 * frame, peaks   # 3x the frames, not 3x the memory

@@ -104,7 +104,9 @@ def _print_eval(r: dict, report: str | None) -> None:
         ("inter-frame PSNR (ITF)", lambda c: _fmt(c["itf_db"], ".2f", " dB")),
         ("inter-frame SSIM", lambda c: _fmt(c["interframe"]["ssim_mean"], ".4f")),
         ("inter-frame MSE", lambda c: _fmt(c["interframe"]["mse_mean"], ".1f")),
-        ("ITF, content only", lambda c: _fmt(c["itf_content_db"], ".2f", " dB")),
+        ("ITF, whole frame", lambda c: _fmt(c["itf_whole_frame_db"], ".2f", " dB")),
+        ("roughness (frames)", lambda c: _fmt(c["output_motion"]["roughness_px"], ".3f", " px/f²")),
+        ("high-freq. jitter", lambda c: _fmt(c["output_motion"]["hf_jitter_px"], ".3f", " px")),
         ("motion", lambda c: f"{_fmt(c['motion']['mean_displacement_px'], '.2f', ' px')} "
                              f"({c['motion']['intensity'] or 'n/a'})"),
         ("edge density", lambda c: _fmt(c["edge_density_mean"], ".4f")),

@@ -104,6 +104,9 @@ BUNDLED_SAMPLES = 60
 BUNDLED_MAX_SIDE = 640
 #: Fewest pixels, as a fraction of the frame, that a registration must overlap.
 MIN_OVERLAP = 0.1
+#: Consecutive frames whose content moved less than this (phase correlation, px)
+#: were already registered: an attempt on them is correct whatever the fit said.
+ALREADY_PX = 0.25
 #: Texture-free: mean Laplacian variance below this and mean edge density below 0.001.
 TEXTURE_SHARPNESS = 2.0
 TEXTURE_EDGES = 1e-3
@@ -218,58 +221,81 @@ def _lockstep(streams: dict, trim: bool, flags: list) -> Iterator[dict]:
 # --------------------------------------------------------------------------- one clip
 
 class _Clip:
-    """Per-frame accumulator of one stream (video or reference)."""
+    """Per-frame accumulator of one stream (video or reference).
+
+    Holds the previous frame, its validity and measuring region, and scalars
+    per frame: memory does not grow with the frame count beyond a few numbers
+    per frame.
+    """
 
     def __init__(self, name: str, width: int, height: int):
         from .analysis import MotionAnalyzer
         from .config import build_config
+        from .metrics import BorderTracker, OutputMotion
 
         self.name = name
         self.size = (width, height)
         self.analyzer = MotionAnalyzer(build_config(), width, height)
-        self.prev = self.prev_valid = None
+        self.borders = BorderTracker()
+        self.motion_meter = OutputMotion()
+        self.prev = self.prev_valid = self.prev_region = None
         self.n = 0
-        self.mse, self.psnr, self.ssim, self.psnr_content = [], [], [], []
+        self.mse, self.psnr, self.ssim, self.psnr_whole = [], [], [], []
         self.edges, self.sharp, self.border = [], [], []
         self.motions, self.status, self.disp = [], [], []
-        self.rmscd, self.unreg, self.reg_ok = [], [], []
+        self.rmscd, self.unreg, self.reg_ok, self.already = [], [], [], []
         self.valid = None
 
-    def push(self, img: np.ndarray) -> None:
+    def find_border(self, img: np.ndarray) -> np.ndarray:
+        """Validity (True = picture) of the next frame; kept for :meth:`push`."""
+        self.valid = self.borders.push(img)
+        return self.valid
+
+    def push(self, img: np.ndarray, region: np.ndarray) -> None:
+        """Measure the next frame over ``region`` (picture of every stream, eroded)."""
         from . import metrics as M
 
-        valid = M.valid_mask(img)
-        self.valid = valid
-        content = valid if valid.any() else None
+        valid = self.valid
         self.border.append(1.0 - float(valid.mean()))
-        if content is None:  # all black: nothing to measure texture on
+        gray = M._common.luma_u8(img)
+        failed_before = self.motion_meter.failed
+        shift = self.motion_meter.push(gray, valid)
+        if self.motion_meter.failed > failed_before:
+            shift = None
+        if not region.any():  # nothing but border: nothing to measure texture on
             self.edges.append(0.0)
             self.sharp.append(0.0)
         else:
-            self.edges.append(M.edge_density(img, mask=content))
-            self.sharp.append(M.sharpness(img, mask=content))
+            self.edges.append(M.edge_density(gray, mask=region))
+            self.sharp.append(M.sharpness(gray, mask=region))
         rep = self.analyzer.analyze(img, self.n)
         if self.prev is not None:
             prev = self.prev
-            e = M.mse(prev, img)
+            both = self.prev_region & region
+            e = M.mse(prev, img, mask=both) if both.any() else math.nan
             self.mse.append(e)
             self.psnr.append(_capped_psnr(e))
-            self.ssim.append(M.ssim(prev, img))
-            both = self.prev_valid & valid
-            self.psnr_content.append(_capped_psnr(M.mse(prev, img, mask=both))
-                                     if both.any() else math.nan)
+            try:
+                self.ssim.append(M.ssim(prev, img, mask=both) if both.any() else math.nan)
+            except InputError:  # region too thin for a whole SSIM window
+                self.ssim.append(math.nan)
+            self.psnr_whole.append(_capped_psnr(M.mse(prev, img)))
             motion = np.asarray(rep.motion, np.float64)
             self.motions.append(motion)
             self.status.append(rep.status)
             estimated = rep.status in (FitStatus.OK, FitStatus.DIRECT) and np.all(np.isfinite(motion))
             self.disp.append(float(M.motion_displacements(motion[None], img.shape)[0])
                              if estimated else math.nan)
-            r, u = _register(prev, img, motion, self.prev_valid, valid) if estimated \
-                else (math.nan, math.nan)
-            self.rmscd.append(r)
+            r, u = _register(prev, img, motion if estimated else np.eye(3),
+                             self.prev_valid, valid)
             self.unreg.append(u)
+            self.rmscd.append(r if estimated else math.nan)
             self.reg_ok.append(estimated and math.isfinite(r))
-        self.prev, self.prev_valid = img, valid
+            # frames aligned before any warp (a steady camera): leaving them be is the
+            # correct registration, whatever the fit said
+            self.already.append(shift is not None and math.hypot(*shift) <= ALREADY_PX
+                                and math.isfinite(u))
+        self.prev, self.prev_valid, self.prev_region = img, valid, region
         self.n += 1
 
     # ------------------------------------------------------------ results
@@ -279,6 +305,7 @@ class _Clip:
 
         label = self.name
         pairs = len(self.mse)
+        motion_summary = self.motion_meter.summary()
         sharp_mean = float(np.mean(self.sharp))
         edge_mean = float(np.mean(self.edges))
         textured = not (sharp_mean < TEXTURE_SHARPNESS and edge_mean < TEXTURE_EDGES)
@@ -311,7 +338,8 @@ class _Clip:
 
         reg = M.registration_stats(np.asarray(self.rmscd, np.float64),
                                    succeeded=np.asarray(self.reg_ok, bool),
-                                   unregistered=np.asarray(self.unreg, np.float64))
+                                   unregistered=np.asarray(self.unreg, np.float64),
+                                   already_registered=np.asarray(self.already, bool))
         flags.extend(f"{label}: registration: {f}" for f in reg["flags"])
 
         C = accumulate(np.stack(self.motions)) if self.motions else np.eye(3)[None]
@@ -324,7 +352,7 @@ class _Clip:
                 "ssim_mean": _stat(self.ssim, np.mean), "ssim_std": _stat(self.ssim, np.std),
             },
             "itf_db": _stat(self.psnr, np.mean),
-            "itf_content_db": _stat(self.psnr_content, np.mean),
+            "itf_whole_frame_db": _stat(self.psnr_whole, np.mean),
             "edge_density_mean": _num(edge_mean),
             "sharpness_mean": _num(sharp_mean),
             "black_border_mean": _num(np.mean(self.border)),
@@ -339,7 +367,10 @@ class _Clip:
                 "status_counts": dict(sorted(counts.items())),
             },
             "registration": {k: reg[k] for k in ("mean_rmscd", "variability", "reliability",
-                                                 "attempted", "succeeded", "correct", "criterion")},
+                                                 "attempted", "succeeded", "correct",
+                                                 "already_registered", "criterion")},
+            "output_motion": {k: motion_summary[k] for k in ("roughness_px", "hf_jitter_px",
+                                                            "failed_pairs")},
             "textured": textured,
         }
         per_frame = {
@@ -368,28 +399,19 @@ def _capped_psnr(e: float) -> float:
     return min(10.0 * math.log10(255.0 * 255.0 / e), PSNR_CAP)
 
 
-#: The overlap mask is eroded by 2 px so pixels blended with the black fill by a warp are left out.
-_ERODE = np.ones((5, 5), np.uint8)
-
-
 def _register(prev, img, motion, prev_valid, valid) -> tuple[float, float]:
-    """RMSCD of frame ``img`` warped onto ``prev`` by ``motion``, and unwarped; NaN if no overlap."""
-    from .metrics import rmscd
+    """RMSCD of ``img`` warped onto ``prev`` by ``motion``, and unwarped; NaN if no overlap.
 
-    h, w = img.shape[:2]
-    flags = cv2.WARP_INVERSE_MAP
-    try:
-        reg = cv2.warpPerspective(img, motion, (w, h), flags=cv2.INTER_LINEAR | flags,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        cover = cv2.warpPerspective(valid.astype(np.uint8) * 255, motion, (w, h),
-                                    flags=cv2.INTER_NEAREST | flags,
-                                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    except cv2.error:
+    Each over the pixels valid in its own pair, in ``prev``'s coordinates
+    (:func:`steadyframe.metrics.register_pair`), eroded by 2 px.
+    """
+    from .metrics import register_pair
+
+    if not (prev_valid.any() and valid.any()):
         return math.nan, math.nan
-    m = cv2.erode(((cover > 0) & prev_valid & valid).astype(np.uint8), _ERODE) > 0
-    if m.sum() < MIN_OVERLAP * h * w:
-        return math.nan, math.nan
-    return rmscd(prev, reg, m), rmscd(prev, img, m)
+    r = register_pair(prev, img, motion, reference_valid=prev_valid, test_valid=valid,
+                      erode_px=2, min_overlap=MIN_OVERLAP)
+    return r["registered"], r["unregistered"]
 
 
 # --------------------------------------------------------------------------- bundled paths
@@ -575,20 +597,24 @@ def evaluate(video: str | os.PathLike, reference: str | os.PathLike | None = Non
         for k, img in got.items():
             if img.shape[:2] != (h, w):
                 raise InputError(f"{k} frame {n} is {img.shape[1]}x{img.shape[0]}, not {w}x{h}")
-            clips[k].push(img)
+            clips[k].find_border(img)
+        # every measure of frame n looks at the picture of every stream, eroded
+        region = M.content_region(*(c.valid for c in clips.values()))
+        for k, img in got.items():
+            clips[k].push(img, region)
         if reference is not None:
-            m = clips["video"].valid & clips["reference"].valid
-            if m.any():
-                e = M.mse(got["video"], got["reference"], mask=m)
+            if region.any():
+                e = M.mse(got["video"], got["reference"], mask=region)
                 cmp_mse.append(e)
                 cmp_psnr.append(_capped_psnr(e))
                 try:
-                    cmp_ssim.append(M.ssim(got["video"], got["reference"], mask=m))
+                    cmp_ssim.append(M.ssim(got["video"], got["reference"], mask=region))
                 except InputError:
                     cmp_ssim.append(math.nan)
             else:
                 cmp_empty += 1
                 cmp_mse.append(math.nan), cmp_psnr.append(math.nan), cmp_ssim.append(math.nan)
+        del got
         n += 1
         progress("evaluate", n, total)
     if n < 2:

@@ -178,3 +178,17 @@ def test_measures_over_the_content_region_ignore_a_black_border(big_photo):
     # Canny's hysteresis may link a few edge pixels differently near the cut
     assert edge_density(framed, mask="auto") == pytest.approx(edge_density(pic, mask=same),
                                                               rel=0.01)
+
+
+def test_ssim_in_strips_equals_the_whole_frame(photo, monkeypatch):
+    from steadyframe.metrics import _frames
+
+    a = photo
+    b = cv2.GaussianBlur(photo, (0, 0), 1.2)
+    mask = np.ones(a.shape[:2], bool)
+    mask[:, :40] = False
+    whole = (ssim(a, b), ssim(a, b, mask=mask))
+    monkeypatch.setattr(_frames, "SSIM_STRIP_PIXELS", 256 * 50)   # strips of 50 rows
+    strips = (ssim(a, b), ssim(a, b, mask=mask))
+    assert whole[0] < 0.95
+    assert strips == pytest.approx(whole, abs=1e-12)

@@ -43,6 +43,23 @@ BAND = (3, 8)
 BAND_REACH = 12
 #: How far the fill level may drift from earlier frames', luma units.
 FILL_DRIFT = 6.0
+#: Frames larger than this (longer side, px) are judged shrunk by an integer
+#: factor, and the border grown by one shrunk pixel on the way back (memory and
+#: time stay those of a frame of about this size).
+WORK_SIDE = 1280
+
+
+def _judge(y: np.ndarray, dark: float, flat: float, level: float | None,
+           drift: float) -> np.ndarray:
+    h, w = y.shape
+    f = -(-max(h, w) // WORK_SIDE)
+    if f <= 1:
+        return _border_from(y, _candidates(y, dark, flat, level, drift), dark)
+    small = cv2.resize(y[:h - h % f or h, :w - w % f or w], (w // f, h // f),
+                       interpolation=cv2.INTER_AREA)
+    b = _border_from(small, _candidates(small, dark, flat, level, drift), dark)
+    b = cv2.dilate(b.astype(np.uint8), np.ones((3, 3), np.uint8))
+    return cv2.resize(b, (w, h), interpolation=cv2.INTER_NEAREST) > 0
 
 
 def _candidates(y: np.ndarray, dark: float, flat: float, level: float | None,
@@ -128,8 +145,7 @@ def border_mask(frame, *, dark: float = BORDER_DARK, flat: float = BORDER_FLAT,
         True where the frame is border fill; all False when none is found
         (in particular when dark content touching the edge is scene).
     """
-    y = luma_u8(as_frame(frame))
-    return _border_from(y, _candidates(y, dark, flat, fill_level, drift), dark)
+    return _judge(luma_u8(as_frame(frame)), dark, flat, fill_level, drift)
 
 
 class BorderTracker:
@@ -152,8 +168,7 @@ class BorderTracker:
         if valid is not None:
             return np.asarray(valid, bool)
         y = luma_u8(as_frame(frame))
-        border = _border_from(y, _candidates(y, self.dark, self.flat, self.level, self.drift),
-                              self.dark)
+        border = _judge(y, self.dark, self.flat, self.level, self.drift)
         if border.any():
             lvl = float(np.median(y[border]))
             self.level = lvl if self.level is None else 0.8 * self.level + 0.2 * lvl

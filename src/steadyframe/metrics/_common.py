@@ -118,9 +118,10 @@ def content_region(*frames_or_masks, erode_px: int = ERODE_PX) -> np.ndarray:
     :func:`steadyframe.metrics.border_mask` (flat, dark, edge-connected,
     border-shaped; robust to compression, not fooled by dark scenery) -- or an
     (H, W) bool validity mask used as given (True = picture, e.g. the
-    renderer's coverage).  The intersection is eroded by ``erode_px`` pixels
-    (frame edges excepted), so that measures with a spatial support (Laplacian,
-    Canny, SSIM windows) do not see the border's outline.
+    renderer's coverage).  The intersection is eroded by ``erode_px`` pixels,
+    from the frame's edges too, so that measures with a spatial support
+    (Laplacian, Canny, SSIM windows) see neither a border's outline nor the
+    frame's edge, and a picture measures the same with or without a border.
 
     Returns
     -------
@@ -145,10 +146,10 @@ def content_region(*frames_or_masks, erode_px: int = ERODE_PX) -> np.ndarray:
                              f"argument 0 is {out.shape[1]}x{out.shape[0]}")
         else:
             out &= v
-    if erode_px > 0 and not out.all():
+    if erode_px > 0:
         k = np.ones((2 * int(erode_px) + 1,) * 2, np.uint8)
         out = cv2.erode(out.astype(np.uint8), k, borderType=cv2.BORDER_CONSTANT,
-                        borderValue=1) > 0
+                        borderValue=0) > 0
     return out
 
 

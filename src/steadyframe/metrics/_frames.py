@@ -39,6 +39,10 @@ SSIM_SIGMA = 1.5
 #: Side of the SSIM window in pixels: skimage truncates the Gaussian at 3.5 sigma,
 #: radius int(3.5 * 1.5 + 0.5) = 5.
 SSIM_WIN = 11
+#: Frames with more pixels than this get their SSIM map in strips of rows (same
+#: value, bounded memory: the whole-frame map of a 12-megapixel frame needs
+#: about a dozen float64 images of its size).
+SSIM_STRIP_PIXELS = 1 << 20
 
 
 def _sq_err(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None) -> float:
@@ -166,18 +170,51 @@ def ssim(a, b, mask=None, data_range: float = 255) -> float:
         raise InputError(f"frames are {size_str(a)}: SSIM needs at least "
                          f"{SSIM_WIN}x{SSIM_WIN} pixels")
     m = resolve_mask(mask, a, b)
-    ya, yb = luma(a), luma(b)
-    if m is None:
+    inner = None
+    if m is not None:
+        inner = ndimage.binary_erosion(m, structure=np.ones((SSIM_WIN, SSIM_WIN), bool),
+                                       border_value=0)
+        if not inner.any():
+            raise InputError(f"mask leaves no complete {SSIM_WIN}x{SSIM_WIN} window for SSIM")
+    h, w = a.shape[:2]
+    if h * w <= SSIM_STRIP_PIXELS:
+        return _ssim_whole(luma(a), luma(b), inner, data_range)
+    # large frames: the map in strips of rows, each read with the filter's reach of rows
+    # above and below, so that memory is a strip's, and the result the same
+    rows = max(4 * SSIM_WIN, SSIM_STRIP_PIXELS // w)
+    reach = SSIM_WIN // 2 + 1
+    pad = SSIM_WIN // 2
+    total, count = 0.0, 0
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        p0, p1 = max(0, r0 - reach), min(h, r1 + reach)
+        if p1 - p0 < SSIM_WIN:
+            p0 = max(0, p1 - SSIM_WIN)
+        _, smap = structural_similarity(
+            luma(a[p0:p1]), luma(b[p0:p1]), data_range=data_range, gaussian_weights=True,
+            sigma=SSIM_SIGMA, use_sample_covariance=False, full=True)
+        part = smap[r0 - p0:r1 - p0]
+        if inner is None:  # skimage's mean: the map less pad px on every side
+            lo, hi = max(r0, pad), min(r1, h - pad)
+            if hi > lo:
+                sel = part[lo - r0:hi - r0, pad:w - pad]
+                total += float(sel.sum())
+                count += sel.size
+        else:
+            sel = inner[r0:r1]
+            total += float(part[sel].sum())
+            count += int(sel.sum())
+    return total / count
+
+
+def _ssim_whole(ya, yb, inner, data_range) -> float:
+    if inner is None:
         return float(structural_similarity(
             ya, yb, data_range=data_range, gaussian_weights=True, sigma=SSIM_SIGMA,
             use_sample_covariance=False))
     _, smap = structural_similarity(
         ya, yb, data_range=data_range, gaussian_weights=True, sigma=SSIM_SIGMA,
         use_sample_covariance=False, full=True)
-    inner = ndimage.binary_erosion(m, structure=np.ones((SSIM_WIN, SSIM_WIN), bool),
-                                   border_value=0)
-    if not inner.any():
-        raise InputError(f"mask leaves no complete {SSIM_WIN}x{SSIM_WIN} window for SSIM")
     return float(smap[inner].mean())
 
 
@@ -197,8 +234,10 @@ def edge_density(frame, low: float = 100, high: float = 200, mask=None) -> float
     low, high : float
         Canny hysteresis thresholds on the gradient magnitude.
     mask : None, "auto" or (H, W) bool array
-        Pixels counted (numerator and denominator); ``"auto"`` drops the black
-        border, whose outline would otherwise count as edges.
+        Pixels counted (numerator and denominator); ``"auto"`` drops the
+        border fill, whose outline would otherwise count as edges.  Pixels
+        outside the mask are replaced by their nearest pixel inside before
+        edge detection, so an outline cannot extend picture edges either.
 
     Returns
     -------
@@ -206,9 +245,26 @@ def edge_density(frame, low: float = 100, high: float = 200, mask=None) -> float
         Edge pixels / counted pixels, in [0, 1].
     """
     f = as_frame(frame)
-    edges = cv2.Canny(luma_u8(f), float(low), float(high)) > 0
+    gray = luma_u8(f)
     m = resolve_mask(mask, f)
+    if m is not None and not m.all():
+        gray = _replicate_outside(gray, m)
+    edges = cv2.Canny(gray, float(low), float(high)) > 0
     return float(edges.mean() if m is None else edges[m].mean())
+
+
+def _replicate_outside(gray: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``gray`` with every pixel outside ``m`` set to its nearest pixel inside.
+
+    A border's strong outline would otherwise promote weak picture edges
+    connected to it through Canny's hysteresis.
+    """
+    src = np.where(m, 0, 255).astype(np.uint8)
+    _, label = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 3,
+                                               labelType=cv2.DIST_LABEL_PIXEL)
+    inside = np.flatnonzero(m.ravel())
+    lut = np.concatenate([[0], gray.ravel()[inside]]).astype(np.uint8)
+    return lut[label]
 
 
 def sharpness(frame, mask=None) -> float:

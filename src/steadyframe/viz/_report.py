@@ -272,7 +272,9 @@ def _summary_rows(result: dict) -> list[tuple[str, str, str]]:
 
     rows = [
         ("ITF: mean inter-frame PSNR", *both(lambda c: c["itf_db"], ".2f", " dB")),
-        ("ITF over content pixels only", *both(lambda c: c["itf_content_db"], ".2f", " dB")),
+        ("ITF over the whole frame (border included)", *both(lambda c: c["itf_whole_frame_db"], ".2f", " dB")),
+        ("roughness measured on the frames", *both(lambda c: c["output_motion"]["roughness_px"], ".3f", " px/frame²")),
+        ("high-frequency jitter measured on the frames", *both(lambda c: c["output_motion"]["hf_jitter_px"], ".3f", " px")),
         ("inter-frame PSNR std", *both(lambda c: c["interframe"]["psnr_std_db"], ".2f", " dB")),
         ("inter-frame SSIM mean", *both(lambda c: c["interframe"]["ssim_mean"], ".4f")),
         ("inter-frame MSE mean", *both(lambda c: c["interframe"]["mse_mean"], ".1f")),
