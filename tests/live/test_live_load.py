@@ -176,7 +176,7 @@ def test_load_and_abuse_leave_the_pipeline_running_and_threads_at_baseline():
         # a flood of connections beyond the limit: every request is answered, 200 or 503
         flood = [socket.create_connection(("127.0.0.1", port)) for _ in range(60)]
         sockets += flood
-        assert _wait(lambda: len(srv._conns) >= 48, 5)
+        assert _wait(lambda: srv.connections >= 48, 5)
         flood_status = []
         for c in flood:
             c.sendall(f"GET /api/stats HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Steadyframe-Token: {token}\r\n"
@@ -195,7 +195,7 @@ def test_load_and_abuse_leave_the_pipeline_running_and_threads_at_baseline():
         for c in sockets:
             c.close()
         # everyone has left: the server's connections, viewers and threads return to where they were
-        assert _wait(lambda: len(srv._conns) == 0, TIMEOUTS["keepalive_timeout"] + SLACK), len(srv._conns)
+        assert _wait(lambda: srv.connections == 0, TIMEOUTS["keepalive_timeout"] + SLACK), srv.connections
         st = srv.stats()
         assert _wait(lambda: threading.active_count() <= baseline, 5), (threading.active_count(), baseline,
                                                                         [t.name for t in threading.enumerate()])
@@ -230,14 +230,14 @@ def test_connections_over_the_limit_are_answered_503_and_the_server_recovers():
     held = []
     try:
         held = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
-        assert _wait(lambda: len(srv._conns) == 4, 5)
+        assert _wait(lambda: srv.connections == 4, 5)
         req = f"GET /api/stats HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n".encode()
         for _ in range(3):
             status, _, body = raw_http(port, req)
             assert status == 503 and b"too many connections" in body
         for c in held:
             c.close()
-        assert _wait(lambda: len(srv._conns) == 0, 5)
+        assert _wait(lambda: srv.connections == 0, 5)
         assert raw_http(port, req)[0] == 200
     finally:
         for c in held:

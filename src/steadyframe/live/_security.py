@@ -16,7 +16,7 @@ from urllib.parse import urlsplit
 from ..types import OptionError
 
 __all__ = ["new_token", "check_token", "token_matches", "host_allowed", "origin_allowed", "cookie_name",
-           "is_loopback", "host_only"]
+           "is_loopback", "host_only", "default_allowed_names"]
 
 #: Characters a token may use: it travels in URLs, headers and a cookie unchanged.
 _TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{1,256}")

@@ -7,7 +7,7 @@ import math
 
 from ..types import SteadyframeError
 
-__all__ = ["BadRequest", "parse_settings", "MAX_BODY", "STRENGTH_RANGE"]
+__all__ = ["BadRequest", "parse_settings", "json_safe", "MAX_BODY", "STRENGTH_RANGE"]
 
 #: Largest request body accepted, in bytes.
 MAX_BODY = 4096
@@ -21,6 +21,17 @@ class BadRequest(SteadyframeError):
     def __init__(self, status: int, message: str):
         super().__init__(message)
         self.status = status
+
+
+def json_safe(doc):
+    """``doc`` with non-finite floats replaced by None (JSON has no NaN or infinity)."""
+    if isinstance(doc, float):
+        return doc if math.isfinite(doc) else None
+    if isinstance(doc, dict):
+        return {k: json_safe(v) for k, v in doc.items()}
+    if isinstance(doc, (list, tuple)):
+        return [json_safe(v) for v in doc]
+    return doc
 
 
 def _no_constant(name: str):
