@@ -30,6 +30,18 @@ def _session():
     return LiveSession(SimulatedCamera(lambda: itertools.cycle(frames), FPS), latency_frames=2).start()
 
 
+def _rss_mb() -> float | None:
+    """Resident memory of this process in MB (Linux), else None."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
+
+
 def _wait(cond, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -111,6 +123,7 @@ def test_load_and_abuse_leave_the_pipeline_running_and_threads_at_baseline():
         assert raw_http(port, f"GET /api/stats HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Steadyframe-Token: {token}\r\n"
                               f"Connection: close\r\n\r\n".encode())[0] == 200
         baseline = threading.active_count()
+        rss0 = _rss_mb()
         stop, lock = threading.Event(), threading.Lock()
         counts = {"viewer_sessions": 0, "frames": 0, "viewer_errors": 0}
         results: list = []
@@ -202,6 +215,7 @@ def test_load_and_abuse_leave_the_pipeline_running_and_threads_at_baseline():
         n0 = s.frames_processed
         assert _wait(lambda: s.frames_processed > n0 + 5, 5)  # and the pipeline still runs
         final = s.stabilizer.stats()["strength"]
+        rss1 = _rss_mb()
     finally:
         for c in sockets:
             c.close()
@@ -209,7 +223,10 @@ def test_load_and_abuse_leave_the_pipeline_running_and_threads_at_baseline():
         s.close()
     print(f"frames per 0.5 s under load: {progress}; viewers {counts}; settings answers "
           f"{sorted(set(str(r[1]) for r in results))}; flood {sorted(set(flood_status), key=str)}; "
-          f"slowloris dropped after {sorted(round(v, 1) for v in slow_closed.values())} s; dropped {st['http_dropped']}")
+          f"slowloris dropped after {sorted(round(v, 1) for v in slow_closed.values())} s; dropped {st['http_dropped']}; "
+          f"resident memory {rss0} -> {rss1} MB")
+    if rss0 is not None:  # nothing is kept per client: memory stays bounded (generous: no per-connection leak)
+        assert rss1 - rss0 < 150, (rss0, rss1)
     assert all(p > 0 for p in progress), progress
     assert counts["viewer_sessions"] >= 8 and counts["frames"] > 16 and counts["viewer_errors"] == 0, counts
     assert st["viewers"] == 0 and st["ws_clients"] == 0
