@@ -121,9 +121,7 @@ class SuperPointChannel(FeatureChannel):
                 stored = self._run.threshold
             else:
                 if net is None:
-                    net, stored = self._torch_net(c.weights, "running .pt superpoint weights on onnxruntime "
-                                                             "(or export them once with python -m "
-                                                             "steadyframe.features.superpoint.export_onnx)")
+                    net, stored = self._torch_net(c.weights, convert_hint=True)
                 from .export_onnx import export
 
                 self._run = OnnxNet(export(net), threads)
@@ -148,14 +146,21 @@ class SuperPointChannel(FeatureChannel):
         self.reset()
 
     @staticmethod
-    def _torch_net(path: str, purpose: str | None = None):
-        """(SuperPointNet, stored threshold or None) of a ``.pt`` file; needs PyTorch."""
+    def _torch_net(path: str, convert_hint: bool = False):
+        """(SuperPointNet, stored threshold or None) of a ``.pt`` file; needs PyTorch
+        (``convert_hint``: the error without it says how to make an ``.onnx`` instead)."""
         if path and not Path(path).is_file():
             if path == os.fspath(DEFAULT_WEIGHTS):
                 raise OptionError(f"the shipped superpoint weights are missing ({path}): reinstall steadyframe")
             raise OptionError(f"superpoint weights not found: {path}")
-        if purpose:
-            require_torch(purpose)
+        if convert_hint:
+            try:
+                import torch  # noqa: F401
+            except ImportError:
+                raise OptionError(f"superpoint weights {path} are a PyTorch file: running them needs PyTorch "
+                                  "(pip install 'steadyframe[deep]'), or convert them once to .onnx with "
+                                  f"python -m steadyframe.features.superpoint.export_onnx --weights {path} "
+                                  "--out FILE.onnx") from None
         from .export_onnx import load_torch_net
 
         net, meta = load_torch_net(path)
