@@ -76,3 +76,44 @@ def test_empty_and_errors():
     assert len(match(one, one, method="flann")[0]) == 1
     with pytest.raises(OptionError, match="bf, flann"):
         match(full, full, method="knn")
+
+
+def test_matches_record_no_fallback_when_none_taken():
+    d = _binary(50, 14)
+    for method in ("bf", "flann"):
+        m = match(_feat(d), _feat(d), method=method, ratio=0.8, mutual=True)
+        ia, ib, dist = m                                  # still unpacks as a triple
+        assert m.fallback == "" and m.ia is ia and m.ib is ib and m.dist is dist
+
+
+def test_flann_failure_falls_back_to_brute_force_and_says_so(monkeypatch, caplog):
+    import cv2
+
+    import steadyframe.matching as matching
+
+    real = matching._matcher
+
+    class Broken:
+        def knnMatch(self, *args, **kwargs):
+            raise cv2.error("index build failed")
+
+    monkeypatch.setattr(matching, "_matcher", lambda method, binary: Broken() if method == "flann"
+                        else real(method, binary))
+    monkeypatch.setattr(matching, "_logged", set())
+    d = _binary(80, 15)
+    b = _flip_bits(d, 4, 16)
+    exact = match(_feat(d), _feat(b), method="bf", ratio=0.8, mutual=True)
+    with caplog.at_level("WARNING", logger="steadyframe.matching"):
+        first = match(_feat(d), _feat(b), method="flann", ratio=0.8, mutual=True)
+        second = match(_feat(d), _feat(b), method="flann", ratio=0.8, mutual=True)
+    for got in (first, second):
+        assert got.fallback.startswith("FLANN failed (") and "brute force used" in got.fallback
+        for x, y in zip(got, exact):
+            np.testing.assert_array_equal(x, y)
+    assert sum("FLANN failed" in r.getMessage() for r in caplog.records) == 1  # logged once
+
+
+def test_tiny_lsh_index_is_recorded():
+    one = _feat(_binary(1, 17))
+    m = match(one, one, method="flann")
+    assert len(m[0]) == 1 and "brute force used" in m.fallback

@@ -11,17 +11,51 @@ KD-tree forest for float ones (seed 001).  Then, in this order:
    match is ``a[i]``),
 3. keep the ``top_n`` best by distance (``0`` keeps all; seed 001 uses 100).
 
-Matches are returned sorted by distance (ties: lower index in ``a`` first).
+Matches are returned sorted by distance (ties: lower index in ``a`` first), as
+a :class:`Matches` triple.  When FLANN cannot run (OpenCV raises, or the LSH
+index would hold fewer than two descriptors) brute force matches instead; the
+returned ``Matches.fallback`` says so and why, and a FLANN failure is logged
+once per process.
 """
 
 from __future__ import annotations
+
+import logging
 
 import cv2
 import numpy as np
 
 from .types import Features, OptionError
 
-__all__ = ["match", "METHODS"]
+__all__ = ["match", "Matches", "METHODS"]
+
+log = logging.getLogger(__name__)
+_logged: set[str] = set()
+
+
+class Matches(tuple):
+    """``(ia, ib, dist)`` of :func:`match` (unpacks as a 3-tuple), with ``fallback``.
+
+    ``fallback`` is empty when the requested matcher ran, else why brute force
+    matched instead (e.g. ``"FLANN failed (...); brute force used"``).
+    """
+
+    def __new__(cls, ia, ib, dist, fallback: str = ""):
+        self = super().__new__(cls, (ia, ib, dist))
+        self.fallback = str(fallback)
+        return self
+
+    @property
+    def ia(self) -> np.ndarray:
+        return self[0]
+
+    @property
+    def ib(self) -> np.ndarray:
+        return self[1]
+
+    @property
+    def dist(self) -> np.ndarray:
+        return self[2]
 
 METHODS = ("bf", "flann")
 
@@ -55,19 +89,30 @@ def _matcher(method: str, binary: bool):
 
 
 def _knn(method: str, binary: bool, query: np.ndarray, train: np.ndarray, k: int):
-    """(best index, best distance, second distance or inf) per query row; -1 when none."""
+    """(best index, best distance, second distance or inf, fallback reason) per query row.
+
+    Indices are -1 where there is no match; the reason is "" unless FLANN was
+    replaced by brute force.
+    """
     n = query.shape[0]
     best = np.full(n, -1, np.intp)
     d1 = np.full(n, np.inf, np.float32)
     d2 = np.full(n, np.inf, np.float32)
     k = min(k, train.shape[0])
+    why = ""
     if method == "flann" and binary and train.shape[0] < 2:
-        method = "bf"  # LSH needs a few entries; exact search is trivial here
+        # LSH needs a few entries; exact search is trivial here
+        method, why = "bf", "FLANN LSH index needs two or more descriptors; brute force used"
     try:
         knn = _matcher(method, binary).knnMatch(query, train, k=k)
-    except cv2.error:
+    except cv2.error as exc:
         if method == "bf":
             raise
+        msg = str(exc).strip().splitlines()[-1][:120] if str(exc).strip() else "OpenCV error"
+        why = f"FLANN failed ({msg}); brute force used"
+        if "FLANN failed" not in _logged:
+            _logged.add("FLANN failed")
+            log.warning("%s (logged once)", why)
         knn = _matcher("bf", binary).knnMatch(query, train, k=k)
     for m in knn:
         if len(m) == 0:
@@ -77,17 +122,18 @@ def _knn(method: str, binary: bool, query: np.ndarray, train: np.ndarray, k: int
         d1[q] = m[0].distance
         if len(m) > 1:
             d2[q] = m[1].distance
-    return best, d1, d2
+    return best, d1, d2, why
 
 
 def match(a: Features, b: Features, *, method: str = "bf", ratio: float = 0.8,
           mutual: bool = False, top_n: int = 0):
     """Match descriptors of ``a`` (previous frame) to those of ``b`` (current frame).
 
-    Returns ``(ia, ib, dist)``: int indices into ``a`` and ``b`` and the float32
-    descriptor distance of each match (Hamming bits, or L2), best first.  Empty
-    arrays (shape ``(0,)``) when either side has no descriptors or nothing
-    survives the filters.  Unknown ``method`` raises
+    Returns :class:`Matches` ``(ia, ib, dist)``: int indices into ``a`` and
+    ``b`` and the float32 descriptor distance of each match (Hamming bits, or
+    L2), best first; its ``fallback`` says why brute force stood in for FLANN,
+    if it did.  Empty arrays (shape ``(0,)``) when either side has no
+    descriptors or nothing survives the filters.  Unknown ``method`` raises
     :class:`~steadyframe.types.OptionError` listing the choices.
 
     >>> rng = np.random.default_rng(0)
@@ -109,11 +155,11 @@ def match(a: Features, b: Features, *, method: str = "bf", ratio: float = 0.8,
         raise ValueError("cannot match binary descriptors against float ones")
     da, db = _descriptors(a, binary), _descriptors(b, binary)
     if da is None or db is None:
-        return _empty()
+        return Matches(*_empty())
     if da.shape[1] != db.shape[1]:
         raise ValueError(f"descriptor sizes differ: {da.shape[1]} and {db.shape[1]}")
 
-    best, d1, d2 = _knn(method, binary, da, db, 2 if ratio > 0 else 1)
+    best, d1, d2, why = _knn(method, binary, da, db, 2 if ratio > 0 else 1)
     keep = best >= 0
     if ratio > 0:
         # A lone candidate (second distance inf) passes: nothing to confuse it with.
@@ -122,12 +168,13 @@ def match(a: Features, b: Features, *, method: str = "bf", ratio: float = 0.8,
     ib = best[ia]
     dist = d1[ia]
     if mutual and ia.size:
-        back, _, _ = _knn(method, binary, db, da, 1)
+        back, _, _, why_back = _knn(method, binary, db, da, 1)
+        why = why or why_back
         ok = back[ib] == ia
         ia, ib, dist = ia[ok], ib[ok], dist[ok]
     if ia.size == 0:
-        return _empty()
+        return Matches(*_empty(), why)
     order = np.lexsort((ia, dist))
     if top_n and top_n > 0:
         order = order[:int(top_n)]
-    return ia[order], ib[order], dist[order].astype(np.float32)
+    return Matches(ia[order], ib[order], dist[order].astype(np.float32), why)

@@ -106,12 +106,16 @@ class Correspondences:
     distance : (N,) float32
         Match distance (descriptor distance, or forward-backward error for
         tracks); lower is better.
+    fallback : str
+        Why these pairs came from a fallback path (e.g. the FLANN matcher
+        failed and brute force matched instead); empty when none was taken.
     """
 
     src: np.ndarray
     dst: np.ndarray
     n_keypoints: int = 0
     distance: np.ndarray | None = None
+    fallback: str = ""
 
     def __post_init__(self):
         object.__setattr__(self, "src", _as_points(self.src))
@@ -137,7 +141,7 @@ class Correspondences:
         f = np.float32(factor)
         off = np.float32(0.5 * (factor - 1.0))
         return Correspondences(self.src * f + off, self.dst * f + off,
-                               self.n_keypoints, self.distance)
+                               self.n_keypoints, self.distance, self.fallback)
 
 
 class FitStatus(str, Enum):
