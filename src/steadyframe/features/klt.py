@@ -125,6 +125,15 @@ class KltChannel:
         Returns their correspondences (previous -> ``gray``; ``distance`` the
         forward-backward error, ``n_keypoints`` the survivors).  Needs
         :meth:`ready`; otherwise raises ``ValueError``.
+
+        >>> import cv2, numpy as np
+        >>> a = np.zeros((120, 160), np.uint8)
+        >>> a = cv2.GaussianBlur(cv2.rectangle(a, (40, 30), (100, 80), 255, -1), (0, 0), 2)
+        >>> klt = KltChannel()
+        >>> klt.seed(a, [[40, 30], [100, 80]])          # two corners of the rectangle
+        >>> c = klt.track(np.roll(a, 2, axis=1))        # the scene moves 2 px to the right
+        >>> bool(np.abs(c.dst - c.src - [2, 0]).max() < 0.05)
+        True
         """
         g = as_gray(gray)
         if not self.ready(g):
