@@ -14,6 +14,7 @@ signal and broken-pipe cases run in a child process.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -123,6 +124,12 @@ def corpus(tmp_path_factory) -> dict[str, Path]:
     c["missing"] = d / "no_such_file.mp4"
     (d / "log.jsonl").write_text('{"format": "steadyframe-transforms", "version": 1}\n{"index": 0, "motion": [1]}\n')
     c["bad_log"] = d / "log.jsonl"
+    eye = [1, 0, 0, 0, 1, 0, 0, 0, 1]
+    rows = [{"index": i, "motion": eye if i != 1 else [1, 2, 0, 2, 4, 0, 0, 0, 1], "trajectory": eye,
+             "smoothed": eye, "correction": eye} for i in range(N)]
+    (d / "singular.jsonl").write_text("\n".join(json.dumps(r) for r in
+                                                [{"format": "steadyframe-transforms", "version": 1}] + rows))
+    c["singular_log"] = d / "singular.jsonl"
     big = synthesize(SynthSpec(size=(W + 16, H + 12), n_frames=N, seed=6))
     c["other_size"] = Path(write_clip(big, d / "other", codec="h264")["shaky"])
     return c
@@ -212,6 +219,7 @@ STABILIZE = {
     "folder_without_images": Case(S("no_images"), "error", ("no image files",)),
     "device": Case(lambda c, o: ["stabilize", "/dev/null", o / "o.mp4", "-q"], "error", ("/dev/null",)),
     "bad_transforms_log": Case(S("good", "--from-transforms", "{in:bad_log}"), "error", ("line 2",)),
+    "singular_motion_in_log": Case(S("good", "--from-transforms", "{in:singular_log}"), "error", ("line 3",)),
     "missing_transforms_log": Case(S("good", "--from-transforms", "{out}/none.jsonl"), "error", ("none.jsonl",)),
     "log_of_another_clip": Case(lambda c, o: ["stabilize", c["one_frame"], o / "o.mp4", "-q",
                                               "--from-transforms", o / "t.jsonl"], "error", ("frames",),

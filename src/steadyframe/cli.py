@@ -238,6 +238,17 @@ def _stop_signals_interrupt():
                 pass
 
 
+@contextlib.contextmanager
+def _warnings_as_diagnostics():
+    """Python warnings (numerical RuntimeWarnings ...) go to the log, which
+    shows them with --verbose only; undone on the way out."""
+    logging.captureWarnings(True)
+    try:
+        yield
+    finally:
+        logging.captureWarnings(False)
+
+
 def _stdout_is_broken() -> bool:
     """Whether stdout is a pipe (or socket) whose reader has gone."""
     try:
@@ -289,12 +300,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     A closed stdout (``steadyframe ... --json | head``) ends quietly with 141.
     """
     args = None
-    with _stop_signals_interrupt():
+    with _stop_signals_interrupt(), _warnings_as_diagnostics():
         try:
             parser = build_parser()
             args = parser.parse_args(argv)
             logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                                 format="steadyframe: %(levelname)s: %(message)s")
+            logging.getLogger("py.warnings").setLevel(logging.WARNING if args.verbose else logging.ERROR)
             return int(args.func(args) or 0)
         except OptionError as exc:
             _error(exc)

@@ -205,7 +205,7 @@ def _decode(fd: _Field, v) -> Any:
             raise _Bad(f"{key} is missing")
         return copy.deepcopy(fd.default)
     if k == "matrix":
-        return _matrix(v, key)
+        return _motion(v, key) if fd.name == "motion" else _matrix(v, key)
     if k == "enum":
         try:
             return fd.enum(v)
@@ -237,6 +237,12 @@ def _decode(fd: _Field, v) -> Any:
     return v
 
 
+#: A frame-to-frame motion is refused when, scaled so that its corner entry
+#: is 1, an entry exceeds this or its determinant leaves [1/this, this]
+#: (no camera moves a million pixels or zooms a thousandfold between frames).
+_MOTION_LIMIT = 1e6
+
+
 def _matrix(v, key: str) -> np.ndarray:
     if v is None:
         raise _Bad(f"{key} is missing")
@@ -244,6 +250,22 @@ def _matrix(v, key: str) -> np.ndarray:
         raise _Bad(f"{key} must be 9 numbers")
     m = np.array([_need_float(x, key, finite=True) for x in v], dtype=np.float64)
     return m.reshape(3, 3)
+
+
+def _motion(v, key: str) -> np.ndarray:
+    """A 3x3 frame-to-frame motion that can be chained and inverted."""
+    m = _matrix(v, key)
+    if m[2, 2] == 0:
+        raise _Bad(f"{key} is degenerate (its last entry is 0)")
+    n = m / m[2, 2]
+    with np.errstate(all="ignore"):
+        det = float(np.linalg.det(n))
+    big = float(np.abs(n).max())
+    if not big <= _MOTION_LIMIT:
+        raise _Bad(f"{key} has an implausibly large entry ({big:.3g})")
+    if not 1 / _MOTION_LIMIT <= abs(det) <= _MOTION_LIMIT:
+        raise _Bad(f"{key} is singular or implausible (determinant {det:.3g})")
+    return m
 
 
 # ----------------------------------------------------------------- writing
@@ -434,7 +456,8 @@ def read_log(path: str | os.PathLike) -> TransformsLog:
 
     Unknown keys and columns are ignored; missing optional fields take the
     FrameReport defaults.  Frames must be listed once each, by increasing
-    ``index``, with finite matrices.
+    ``index``, with finite matrices; each ``motion`` must be invertible and
+    of plausible size (see ``_MOTION_LIMIT``).
 
     Raises
     ------
