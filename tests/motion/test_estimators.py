@@ -5,13 +5,14 @@ import pytest
 
 from steadyframe.config import FitConfig
 from steadyframe.motion import ESTIMATORS, fit_motion, reject_moving
-from steadyframe.motion.estimators import magsac_support
+from steadyframe.motion.estimators import check_estimator, estimator_settings, magsac_models, magsac_support
 from steadyframe.types import MotionFit, OptionError
 
 from ._synth import SIZE, TOL, TRUTH, apply, corner_error, make_pairs, oracle_error, ORACLE_MARGIN
 
 ALL_MODELS = ["translation", "rigid", "similarity", "affine", "homography"]
-CASES = [(e, m) for e in ("ransac", "magsac", "acontrario") for m in ALL_MODELS] + [("rigid2pt", "rigid")]
+CASES = ([(e, m) for e in ("ransac", "acontrario") for m in ALL_MODELS] + [("rigid2pt", "rigid")]
+         + [("magsac", m) for m in magsac_models()])
 
 
 def test_registry_names():
@@ -44,7 +45,7 @@ def test_lstsq_without_outliers(model):
     assert corner_error(fit.matrix, TRUTH[model]) < TOL[model]
 
 
-@pytest.mark.parametrize("estimator", ["ransac", "magsac", "acontrario", "lstsq", "rigid2pt"])
+@pytest.mark.parametrize("estimator", ["ransac", "acontrario", "lstsq", "rigid2pt"])
 def test_rigid_is_a_true_rotation(estimator):
     # data with 3 % zoom: a rigid fit must still have no scale
     src, dst, _ = make_pairs(TRUTH["similarity"], n=300, sigma=0.3, outliers=0.0, seed=23)
@@ -82,8 +83,8 @@ def test_too_few_inliers():
     src = g.uniform(0, 600, (37, 2))
     dst = apply(TRUTH["similarity"], src)
     dst[7:] = g.uniform(0, 600, (30, 2))  # only 7 consistent pairs
-    for est in ["ransac", "magsac"]:
-        fit = fit_motion(src, dst, FitConfig(estimator=est))
+    for est, model in [("ransac", "similarity"), ("magsac", "affine")]:
+        fit = fit_motion(src, dst, FitConfig(estimator=est, model=model))
         assert not fit and fit.reason == "too few inliers: 7 < 12", (est, fit.reason)
 
 
@@ -160,21 +161,70 @@ def test_reject_moving_edge_cases():
     np.testing.assert_array_equal(m, [True, False, True])
 
 
-def test_rigid2pt_uses_seed_defaults_unless_configured():
-    from steadyframe.motion.estimators import ESTIMATORS
-
+def test_rigid2pt_respects_user_settings():
     src, dst, _ = make_pairs(TRUTH["rigid"], n=300, seed=31)
     est = ESTIMATORS.get("rigid2pt")
-    r = est(src.astype(float), dst.astype(float), "rigid", FitConfig(model="rigid"), np.random.default_rng(0), None)
-    assert r.info["iterations"] == 20 and r.info["threshold"] == 2.5 and r.info["refined"]
-    r = est(src.astype(float), dst.astype(float), "rigid",
-            FitConfig(model="rigid", iterations=40, threshold=3.0), np.random.default_rng(0), None)
-    assert r.info["iterations"] == 40 and r.info["threshold"] == 3.0
+    for thr, its in ((2.0, 500), (3.0, 40)):
+        r = est(src.astype(float), dst.astype(float), "rigid",
+                FitConfig(model="rigid", estimator="rigid2pt", threshold=thr, iterations=its),
+                np.random.default_rng(0), None)
+        assert r.info["threshold"] == thr and r.info["iterations"] == its and r.info["refined"]
+
+
+def _unset(cfg, *names):
+    for name in names:  # what a configuration that leaves them to the estimator passes
+        object.__setattr__(cfg, name, None)
+    return cfg
+
+
+def test_estimator_defaults_apply_only_when_unset():
+    assert estimator_settings(FitConfig(estimator="rigid2pt", model="rigid")) == (2.0, 500)
+    assert estimator_settings(_unset(FitConfig(estimator="rigid2pt", model="rigid"),
+                                     "threshold", "iterations")) == (2.5, 20)
+    assert estimator_settings(_unset(FitConfig(), "threshold", "iterations")) == (2.0, 500)
+    assert estimator_settings(_unset(FitConfig(threshold=1.5), "iterations")) == (1.5, 500)
+    # pairs 2.25 px off the motion: outliers at the user's 2.0 px, inliers at the study's 2.5 px
+    g = np.random.default_rng(33)
+    src = g.uniform(0, 600, (260, 2))
+    dst = apply(TRUTH["rigid"], src)
+    ang = g.uniform(0, 2 * np.pi, 60)
+    dst[200:] += 2.25 * np.column_stack([np.cos(ang), np.sin(ang)])
+    user = fit_motion(src, dst, FitConfig(model="rigid", estimator="rigid2pt", threshold=2.0))
+    assert user and user.n_inliers == 200
+    default = fit_motion(src, dst, _unset(FitConfig(model="rigid", estimator="rigid2pt"), "threshold"))
+    assert default and default.n_inliers == 260
+
+
+def test_magsac_refuses_models_it_cannot_fit():
+    assert set(magsac_models()) <= {"similarity", "affine", "homography"}
+    src, dst, _ = make_pairs(TRUTH["similarity"], n=100, seed=34)
+    for model in ALL_MODELS:
+        if model in magsac_models():
+            check_estimator(model, "magsac")
+            assert fit_motion(src, dst, FitConfig(model=model, estimator="magsac"))
+        else:  # no quiet fallback to another estimator
+            with pytest.raises(OptionError, match="magsac"):
+                check_estimator(model, "magsac")
+            with pytest.raises(OptionError, match="magsac"):
+                fit_motion(src, dst, FitConfig(model=model, estimator="magsac"))
+
+
+def test_check_estimator():
+    for est in ("ransac", "acontrario", "lstsq"):
+        for model in ALL_MODELS:
+            check_estimator(model, est)
+    check_estimator("rigid", "rigid2pt")
+    with pytest.raises(OptionError, match="rigid model only"):
+        check_estimator("similarity", "rigid2pt")
+    with pytest.raises(OptionError):
+        check_estimator("similarity", "nope")
+    with pytest.raises(OptionError):
+        check_estimator("nope", "ransac")
 
 
 def test_fit_motion_is_deterministic():
     src, dst, _ = make_pairs(TRUTH["homography"], seed=32)
-    for est in ["ransac", "magsac", "acontrario"]:
+    for est in ["ransac", "acontrario"] + (["magsac"] if "homography" in magsac_models() else []):
         cfg = FitConfig(model="homography", estimator=est, seed=3)
         a, b = fit_motion(src, dst, cfg), fit_motion(src, dst, cfg)
         np.testing.assert_array_equal(a.matrix, b.matrix)

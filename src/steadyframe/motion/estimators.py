@@ -11,15 +11,17 @@
 ``magsac``
     OpenCV USAC MAGSAC++ (``cv2.USAC_MAGSAC``) for homography
     (``cv2.findHomography``) and affine (``cv2.estimateAffine2D``), when the
-    installed OpenCV supports it (probed once).  ``estimateAffinePartial2D``
-    does not accept USAC methods in OpenCV 4.x/5.x, so **similarity falls back
-    to our generic RANSAC**, as do translation and rigid (and affine /
-    homography if the probe fails).
+    installed OpenCV supports it (probed once, :func:`magsac_models`).
+    OpenCV has no MAGSAC++ for the other models (``estimateAffinePartial2D``
+    takes no USAC method), so translation, rigid and similarity are refused
+    with an OptionError (:func:`check_estimator`) rather than quietly fitted
+    by another estimator.
 ``rigid2pt``
-    Seed 001's two-point rigid RANSAC (:mod:`~steadyframe.motion.rigid2pt`);
-    the ``rigid`` model only -- any other raises OptionError.  It uses the
-    seed's k = 20 iterations and 2.5 px threshold unless ``FitConfig`` changes
-    ``iterations`` / ``threshold`` from their defaults.
+    The comparative study's two-point rigid RANSAC
+    (:mod:`~steadyframe.motion.rigid2pt`); the ``rigid`` model only -- any
+    other raises OptionError.  It uses ``FitConfig``'s ``threshold`` and
+    ``iterations`` as given; where those are left unset (None) the study's
+    2.5 px and k = 20 apply (:data:`ESTIMATOR_DEFAULTS`).
 ``acontrario``
     ORSA (:mod:`~steadyframe.motion.acontrario`); ignores ``threshold``.
 ``lstsq``
@@ -50,6 +52,7 @@ from .models import MODELS, FailedEstimation, Homography, Similarity, Affine, _p
 from .ransac import _refit, ransac
 
 __all__ = ["ESTIMATORS", "Estimate", "fit_motion", "reject_moving", "magsac_support",
+           "magsac_models", "check_estimator", "estimator_settings", "ESTIMATOR_DEFAULTS",
            "SCALE_RANGE"]
 
 ESTIMATORS: Registry = Registry("estimator")
@@ -57,7 +60,13 @@ ESTIMATORS: Registry = Registry("estimator")
 #: A fit whose scale leaves this range is implausible (when frame_size is given).
 SCALE_RANGE = (0.5, 2.0)
 
-_DEFAULTS = {f.name: f.default for f in dataclasses.fields(FitConfig)}
+#: Inlier threshold (px) and iteration budget each estimator uses where
+#: ``FitConfig`` leaves them unset (None); ``"*"`` is every other estimator.
+#: The rigid2pt values are the comparative study's.
+ESTIMATOR_DEFAULTS = {
+    "*": {"threshold": 2.0, "iterations": 500},
+    "rigid2pt": {"threshold": _R2_THR, "iterations": _R2_K},
+}
 
 
 class Estimate(NamedTuple):
@@ -117,6 +126,45 @@ def magsac_support() -> dict[str, bool]:
     return dict(_MAGSAC_CACHE)
 
 
+def magsac_models() -> tuple[str, ...]:
+    """The motion models the ``magsac`` estimator can fit with this OpenCV."""
+    sup = magsac_support()
+    return tuple(m for m in ("similarity", "affine", "homography") if sup.get(m))
+
+
+def check_estimator(model: str, estimator: str) -> None:
+    """Raise :class:`~steadyframe.types.OptionError` unless ``estimator`` can fit ``model``.
+
+    Unknown names raise (listing the choices), as do ``rigid2pt`` with a model
+    other than ``rigid`` and ``magsac`` with a model OpenCV's MAGSAC++ does not
+    fit here (see :func:`magsac_models`).  Meant for configuration time: the
+    same check runs again in :func:`fit_motion`.
+    """
+    ESTIMATORS.get(estimator)
+    MODELS.get(model)
+    if estimator == "rigid2pt" and model != "rigid":
+        raise OptionError(f"estimator 'rigid2pt' fits the rigid model only, not {model!r}")
+    if estimator == "magsac":
+        ok = magsac_models()
+        if not ok:
+            raise OptionError("estimator 'magsac' needs OpenCV's USAC MAGSAC++, which this "
+                              "OpenCV does not provide; choose another estimator")
+        if model not in ok:
+            raise OptionError(f"estimator 'magsac' (OpenCV MAGSAC++) fits the {' and '.join(ok)} "
+                              f"model{'s' if len(ok) > 1 else ''} only, not {model!r}; choose one "
+                              "of those models or another estimator (ransac, acontrario)")
+
+
+def estimator_settings(cfg: FitConfig) -> tuple[float, int]:
+    """(inlier threshold px, iterations) ``cfg.estimator`` will use: ``cfg``'s own
+    values, or the estimator's defaults (:data:`ESTIMATOR_DEFAULTS`) where they
+    are None."""
+    d = ESTIMATOR_DEFAULTS.get(cfg.estimator, ESTIMATOR_DEFAULTS["*"])
+    thr = d["threshold"] if cfg.threshold is None else float(cfg.threshold)
+    its = d["iterations"] if cfg.iterations is None else int(cfg.iterations)
+    return thr, its
+
+
 # --- estimators -------------------------------------------------------------------
 
 @ESTIMATORS.register("ransac")
@@ -143,34 +191,32 @@ def _est_ransac(src, dst, model, cfg, rng, frame_size):
 
 @ESTIMATORS.register("magsac")
 def _est_magsac(src, dst, model, cfg, rng, frame_size):
-    """OpenCV MAGSAC++ for homography / affine; generic RANSAC for the others."""
+    """OpenCV MAGSAC++ for the models it supports (others refused)."""
+    check_estimator(model, "magsac")
     thr = cfg.threshold
-    sup = magsac_support()
     info = {"backend": "opencv.USAC_MAGSAC"}
-    if model == "homography" and sup.get("homography"):
+    if model == "homography":
         H, _ = cv2.findHomography(_cv_pts(src), _cv_pts(dst), cv2.USAC_MAGSAC, thr,
                                   maxIters=cfg.iterations, confidence=cfg.confidence)
         return _from_cv(Homography, H, src, dst, thr, info)
-    if model == "affine" and sup.get("affine"):
+    if model == "affine":
         M, _ = cv2.estimateAffine2D(_cv_pts(src), _cv_pts(dst), method=cv2.USAC_MAGSAC,
                                     ransacReprojThreshold=thr, maxIters=cfg.iterations,
                                     confidence=cfg.confidence)
         return _from_cv(Affine, M, src, dst, thr, info)
-    if model == "similarity" and sup.get("similarity"):
-        M, _ = cv2.estimateAffinePartial2D(_cv_pts(src), _cv_pts(dst), method=cv2.USAC_MAGSAC,
-                                           ransacReprojThreshold=thr, maxIters=cfg.iterations,
-                                           confidence=cfg.confidence)
-        return _from_cv(Similarity, M, src, dst, thr, info)
-    return _generic(src, dst, model, cfg, rng, frame_size, {"magsac_fallback": True})
+    M, _ = cv2.estimateAffinePartial2D(_cv_pts(src), _cv_pts(dst), method=cv2.USAC_MAGSAC,
+                                       ransacReprojThreshold=thr, maxIters=cfg.iterations,
+                                       confidence=cfg.confidence)
+    return _from_cv(Similarity, M, src, dst, thr, info)
 
 
 @ESTIMATORS.register("rigid2pt")
 def _est_rigid2pt(src, dst, model, cfg, rng, frame_size):
-    """Seed 001's 2-point rigid RANSAC (rigid model only)."""
+    """The comparative study's 2-point rigid RANSAC (rigid model only), with ``cfg``'s
+    threshold and iterations."""
     if model != "rigid":
         raise OptionError(f"estimator 'rigid2pt' fits the rigid model only, not {model!r}")
-    k = _R2_K if cfg.iterations == _DEFAULTS["iterations"] else cfg.iterations
-    thr = _R2_THR if cfg.threshold == _DEFAULTS["threshold"] else cfg.threshold
+    thr, k = cfg.threshold, cfg.iterations
     res = _rigid2pt(src, dst, threshold=thr, iterations=k, rng=rng)
     return Estimate(res.model, res.inliers,
                     {"backend": "rigid2pt", "refined": res.refined, "iterations": res.iterations,
@@ -248,6 +294,8 @@ def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None, prior=Non
         Pairs (previous frame, current frame), x-y.  Rows with NaN/inf are
         ignored (never inliers).
     cfg : FitConfig
+        ``threshold`` / ``iterations`` left None take the estimator's
+        defaults (:func:`estimator_settings`).
     rng : numpy Generator or int, optional
         Randomness of our estimators (default ``default_rng(cfg.seed)``);
         OpenCV's estimators are deterministic on their own.
@@ -276,13 +324,15 @@ def fit_motion(src, dst, cfg: FitConfig, *, rng=None, frame_size=None, prior=Non
     Raises
     ------
     OptionError
-        Unknown estimator or model, or ``rigid2pt`` with a model other than
-        rigid.  Bad data never raises.
+        Unknown estimator or model, or a model the estimator cannot fit
+        (:func:`check_estimator`).  Bad data never raises.
     """
     est = ESTIMATORS.get(cfg.estimator)
     model_cls = MODELS.get(cfg.model)
-    if cfg.estimator == "rigid2pt" and cfg.model != "rigid":
-        raise OptionError(f"estimator 'rigid2pt' fits the rigid model only, not {cfg.model!r}")
+    check_estimator(cfg.model, cfg.estimator)
+    if cfg.threshold is None or cfg.iterations is None:
+        thr, its = estimator_settings(cfg)
+        cfg = dataclasses.replace(cfg, threshold=thr, iterations=its)
     try:
         s = np.asarray(src, dtype=np.float64)
         d = np.asarray(dst, dtype=np.float64)
