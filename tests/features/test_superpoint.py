@@ -441,3 +441,16 @@ def test_soft_cell_targets_put_mass_where_the_teacher_scores():
     assert t[29, 0, 1] == pytest.approx(0.9, abs=1e-3) and t[64, 0, 1] == pytest.approx(0.1, abs=1e-6)
     assert t[18, 1, 0] == pytest.approx(0.3, abs=1e-3) and t[64, 1, 0] == pytest.approx(0.7, abs=1e-6)
     assert t[64, 0, 0] == pytest.approx(1.0)    # an empty cell is all dustbin
+
+
+def test_export_script_errors_are_one_line(monkeypatch, tmp_path, capsys):
+    from steadyframe.features.superpoint import export_onnx
+
+    if importlib.util.find_spec("torch"):
+        assert export_onnx.main(["--weights", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "x.onnx")]) == 2
+        assert capsys.readouterr().err.strip() == f"error: superpoint weights not found: {tmp_path / 'nope.pt'}"
+    _block(monkeypatch, "torch")
+    assert export_onnx.main(["--out", str(tmp_path / "x.onnx")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'steadyframe[deep]'" in err
+    assert not (tmp_path / "x.onnx").exists()

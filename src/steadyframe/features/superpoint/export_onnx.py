@@ -89,10 +89,15 @@ def export(net, *, half: bool = False, meta: dict | None = None) -> bytes:
                             "desc": {2: "hc", 3: "wc"}})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        x = torch.zeros(1, 1, 64, 64)
         try:
-            torch.onnx.export(model, (torch.zeros(1, 1, 64, 64),), buf, dynamo=False, **kw)
-        except TypeError:  # torch < 2.5 has no ``dynamo`` switch
-            torch.onnx.export(model, (torch.zeros(1, 1, 64, 64),), buf, **kw)
+            try:
+                torch.onnx.export(model, (x,), buf, dynamo=False, **kw)
+            except TypeError:  # torch < 2.5 has no ``dynamo`` switch
+                torch.onnx.export(model, (x,), buf, **kw)
+        except Exception as exc:  # the exporter's own error types vary across torch versions
+            raise OptionError(f"cannot export superpoint to ONNX with torch {torch.__version__}: "
+                              f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}") from None
     data = buf.getvalue()
     if not half and not meta:
         return data
