@@ -217,6 +217,9 @@ STABILIZE = {
     "payload_zeroed": Case(S("payload_zeroed"), "error", ("payload_zeroed.mkv",)),
     "audio_only": Case(S("audio_only"), "error", ("no video stream",)),
     "folder_without_images": Case(S("no_images"), "error", ("no image files",)),
+    "no_such_camera": Case(lambda c, o: ["stabilize", "97", o / "o.mp4", "-q"], "error", ("camera 97",)),
+    "url_refused": Case(lambda c, o: ["stabilize", "http://127.0.0.1:9/clip.mp4", o / "o.mp4", "-q"], "error",
+                        ("127.0.0.1:9",)),
     "device": Case(lambda c, o: ["stabilize", "/dev/null", o / "o.mp4", "-q"], "error", ("/dev/null",)),
     "bad_transforms_log": Case(S("good", "--from-transforms", "{in:bad_log}"), "error", ("line 2",)),
     "singular_motion_in_log": Case(S("good", "--from-transforms", "{in:singular_log}"), "error", ("line 3",)),
@@ -253,6 +256,8 @@ STABILIZE = {
     "output_extension": Case(S("good", out="o.xyz"), "error", (".xyz",), precreate=("o.xyz",)),
     "codec_extension": Case(S("good", "--codec", "ffv1"), "error", ("ffv1",)),
     "output_folder_missing": Case(S("good", out="no/such/o.mp4"), "error", ("does not exist",), precreate=()),
+    "output_is_a_device": Case(lambda c, o: ["stabilize", c["good"], "/dev/null", "-q"], "error",
+                               ("not a regular file",), precreate=()),
     "output_is_directory": Case(S("good", out="adir"), "error", ("directory",), precreate=()),
     "plot_extension": Case(S("good", "--plot", "{out}/plot.xyz"), "error", ("plot.xyz",)),
     "transforms_extension": Case(S("good", "--transforms", "{out}/t.txt"), "error", ("t.txt",),
@@ -494,3 +499,57 @@ def test_unexpected_error_is_one_line_and_debug_shows_the_traceback(corpus, tmp_
     monkeypatch.setenv("STEADYFRAME_DEBUG", "1")
     with pytest.raises(ZeroDivisionError):
         main(["stabilize", str(corpus["good"]), str(tmp_path / "o.mp4"), "-q"])
+
+
+def _serve_once(data: bytes):
+    """An HTTP server answering exactly one connection (then it stops listening)."""
+    import socket
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    served = []
+
+    def run():
+        conn, _ = srv.accept()
+        srv.close()
+        served.append(1)
+        with conn:
+            req = b""
+            while b"\r\n\r\n" not in req:
+                chunk = conn.recv(4096)
+                if not chunk:
+                    return
+                req += chunk
+            try:
+                conn.sendall(b"HTTP/1.0 200 OK\r\nContent-Length: %d\r\n\r\n" % len(data) + data)
+            except OSError:
+                pass
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return f"http://127.0.0.1:{srv.getsockname()[1]}/clip.mkv", t, served
+
+
+@pytest.mark.parametrize("extra", [
+    pytest.param([], id="one-pass"),
+    pytest.param(["--border", "crop"], id="two-pass", marks=pytest.mark.xfail(
+        strict=False, reason="api.stabilize opens the source again for a two-pass run; "
+                             "a single-client HTTP server refuses the second connection")),
+])
+def test_http_source_is_opened_once(corpus, tmp_path, capfd, extra):
+    url, t, served = _serve_once(corpus["good_mkv"].read_bytes())
+    try:
+        run = _run_main(["stabilize", url, tmp_path / "o.mp4", "-q", *extra], capfd)
+    finally:
+        if t.is_alive():  # the run failed before connecting: let the server go
+            import socket
+
+            try:
+                socket.create_connection(("127.0.0.1", int(url.split(":")[2].split("/")[0])), timeout=1).close()
+            except OSError:
+                pass
+        t.join(10)
+    assert run.rc == 0, run.stderr
+    assert served == [1]
+    assert len(read_frames(tmp_path / "o.mp4")) == N

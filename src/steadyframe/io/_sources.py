@@ -7,6 +7,7 @@ raising once the first frame has been produced.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import re
@@ -58,6 +59,26 @@ def _fps_of(rate) -> float | None:
     except (TypeError, ZeroDivisionError):
         return None
     return value if value > 0 and np.isfinite(value) else None
+
+
+# OpenCV's own FFmpeg (the fallback for URLs) logs to stderr unless told not
+# to; it reads this once, when it first opens something.  A caller's setting wins.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
+
+@contextlib.contextmanager
+def _quiet_opencv():
+    """OpenCV's warnings off while a capture is opened: a failure becomes our one-line InputError."""
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None or not hasattr(log, "getLogLevel"):
+        yield
+        return
+    old = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        log.setLogLevel(old)
 
 
 # --------------------------------------------------------------------------- files
@@ -418,7 +439,8 @@ class CaptureSource:
 
     def __init__(self, src: int | str, *, label: str):
         self.src = label
-        self._cap = cv2.VideoCapture(src)
+        with _quiet_opencv():
+            self._cap = cv2.VideoCapture(src)
         if not self._cap.isOpened():
             raise InputError(f"{label}: cannot be opened (no such camera or stream)")
         ok, first = self._cap.read()
