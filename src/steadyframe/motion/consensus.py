@@ -10,14 +10,15 @@ to it from frame to frame:
 
 1. **Hypotheses** come from random minimal samples (one pair for translation,
    two for the other models, solved in closed form as a translation, a
-   rotation + translation, or a similarity), the best few refined by least
-   squares on their support (local optimisation).
+   rotation + translation, or a similarity), the best few refined by
+   weighted least squares (local optimisation, see step 5).
 2. **Spread score.** The frame is cut into about :data:`GRID_CELLS`
    near-square cells (by the pairs' previous-frame positions); a cell adds its
    inlier count, capped at :data:`CELL_CAP`, times the inliers' mean fit
-   weight ``1 - (r / threshold)**2``.  A compact object with many features
-   cannot outvote a background seen all over the frame, and a "chimera"
-   passing loosely near two motions scores below a motion fit well.
+   weight ``(1 - (r / threshold)**2)**2`` (Tukey's biweight).  A compact
+   object with many features cannot outvote a background seen all over the
+   frame, and a compromise passing loosely near two motions scores below a
+   motion fit closely.
 3. **Two motions.** The best-spread motion A, then the best one B among the
    pairs A leaves out.  When B is a rival (its own pairs, scoring at least
    :data:`RIVAL_SHARE` of A), the evidence that A (not B) is the
@@ -28,13 +29,18 @@ to it from frame to frame:
    labelled consistently whatever the camera's jitter, and the evidence adds
    up (capped at :data:`MAX_EVIDENCE`): a few frames where the object looks as
    spread as the background do not flip the decision.
-5. The winner is refit by least squares with the caller's motion model on
-   its support (re-evaluated, up to three rounds) and the pairs within
+5. The winner is refit with the caller's motion model by a few rounds of
+   least squares weighted by the biweight of the residual (a redescending
+   weight settles on the winner's motion, where refitting on a growing inlier
+   set would drift to a compromise with a slow object), and the pairs within
    ``threshold`` of that fit are kept.
 
 The threshold is a residual from one camera motion, so rotation and zoom need
-no allowance in it; it must stay below the relative speed of the objects to be
-rejected (and above the match noise).
+no allowance in it.  It must stay above the match noise and below about two
+thirds of the relative speed of the objects to be rejected: from half that
+speed on, a compromise motion fits the background and the object alike (on
+the rendered clips of the tests, 2 px rejects objects from 3 px/frame, 3 px
+from 4 px/frame).
 """
 
 from __future__ import annotations

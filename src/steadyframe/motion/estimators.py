@@ -48,7 +48,7 @@ from ..types import MotionFit, OptionError
 from .acontrario import acontrario as _acontrario
 from .consensus import background_consensus
 from .rigid2pt import DEFAULT_ITERATIONS as _R2_K, DEFAULT_THRESHOLD as _R2_THR, rigid2pt as _rigid2pt
-from .models import MODELS, FailedEstimation, Homography, Similarity, Affine, _points
+from .models import MODELS, FailedEstimation, Homography, Similarity, Affine
 from .ransac import _refit, ransac
 
 __all__ = ["ESTIMATORS", "Estimate", "fit_motion", "reject_moving", "magsac_support",
@@ -252,8 +252,8 @@ def reject_moving(src, dst, threshold: float, *, prior=None, frame_size=None,
     residual from it (``model`` refit on its support) exceeds ``threshold``
     pixels are dropped (False).  Non-finite pairs are always False.
     ``threshold <= 0`` keeps every finite pair.  ``threshold`` must stay
-    under about half the relative speed of the objects to reject (above it a
-    compromise motion can fit both) and above the matching noise.
+    above the matching noise and below about two thirds of the relative speed
+    of the objects to reject (a compromise motion can fit both otherwise).
     """
     return background_consensus(src, dst, threshold, model=model, prior=prior,
                                 frame_size=frame_size, rng=rng).mask
