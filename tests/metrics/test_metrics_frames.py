@@ -192,3 +192,14 @@ def test_ssim_in_strips_equals_the_whole_frame(photo, monkeypatch):
     strips = (ssim(a, b), ssim(a, b, mask=mask))
     assert whole[0] < 0.95
     assert strips == pytest.approx(whole, abs=1e-12)
+
+
+def test_sharpness_in_strips_equals_the_whole_frame(big_photo, monkeypatch):
+    from steadyframe.metrics import _frames
+
+    mask = np.ones(big_photo.shape[:2], bool)
+    mask[100:180, 50:90] = False
+    whole = (sharpness(big_photo), sharpness(big_photo, mask=mask))
+    monkeypatch.setattr(_frames, "STRIP_ROWS", 48)   # 320 rows: 7 strips
+    strips = (sharpness(big_photo), sharpness(big_photo, mask=mask))
+    assert strips == pytest.approx(whole, rel=1e-9)

@@ -7,7 +7,6 @@ from collections.abc import Iterable
 
 import cv2
 import numpy as np
-from scipy import ndimage
 from skimage.metrics import structural_similarity
 
 from ..types import InputError
@@ -45,14 +44,38 @@ SSIM_WIN = 11
 SSIM_STRIP_PIXELS = 1 << 20
 
 
+#: Rows of a frame handled at once by the pixel-difference measures (memory stays
+#: that of a strip of rows in float64, whatever the frame size).
+STRIP_ROWS = 128
+
+
+def sq_diff_sum(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None) -> tuple[float, int]:
+    """Sum over the selected pixels of ``sum_c (a - b)^2``, and the pixel count.
+
+    Computed in float64 over strips of :data:`STRIP_ROWS` rows.
+    """
+    total, count = 0.0, 0
+    for r0 in range(0, a.shape[0], STRIP_ROWS):
+        sl = slice(r0, r0 + STRIP_ROWS)
+        d = a[sl].astype(np.float64)
+        d -= b[sl]
+        d *= d
+        if d.ndim == 3:
+            d = d.sum(axis=2)
+        if mask is None:
+            total += float(d.sum())
+            count += d.size
+        else:
+            m = mask[sl]
+            total += float(d[m].sum())
+            count += int(m.sum())
+    return total, count
+
+
 def _sq_err(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None) -> float:
-    d = a.astype(np.float64) - b.astype(np.float64)
-    d *= d
-    if d.ndim == 3:
-        d = d.sum(axis=2) / d.shape[2]
-    if mask is None:
-        return float(d.mean())
-    return float(d[mask].mean())
+    total, count = sq_diff_sum(a, b, mask)
+    channels = a.shape[2] if a.ndim == 3 else 1
+    return total / (count * channels)
 
 
 def mse(a, b, mask=None) -> float:
@@ -172,8 +195,8 @@ def ssim(a, b, mask=None, data_range: float = 255) -> float:
     m = resolve_mask(mask, a, b)
     inner = None
     if m is not None:
-        inner = ndimage.binary_erosion(m, structure=np.ones((SSIM_WIN, SSIM_WIN), bool),
-                                       border_value=0)
+        inner = cv2.erode(m.astype(np.uint8), np.ones((SSIM_WIN, SSIM_WIN), np.uint8),
+                          borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
         if not inner.any():
             raise InputError(f"mask leaves no complete {SSIM_WIN}x{SSIM_WIN} window for SSIM")
     h, w = a.shape[:2]
@@ -235,9 +258,9 @@ def edge_density(frame, low: float = 100, high: float = 200, mask=None) -> float
         Canny hysteresis thresholds on the gradient magnitude.
     mask : None, "auto" or (H, W) bool array
         Pixels counted (numerator and denominator); ``"auto"`` drops the
-        border fill, whose outline would otherwise count as edges.  Pixels
-        outside the mask are replaced by their nearest pixel inside before
-        edge detection, so an outline cannot extend picture edges either.
+        border fill, whose outline would otherwise count as edges.  With a
+        mask, gradients whose 3x3 Sobel support leaves it are zeroed before
+        Canny, so an outline cannot extend picture edges either.
 
     Returns
     -------
@@ -247,24 +270,20 @@ def edge_density(frame, low: float = 100, high: float = 200, mask=None) -> float
     f = as_frame(frame)
     gray = luma_u8(f)
     m = resolve_mask(mask, f)
-    if m is not None and not m.all():
-        gray = _replicate_outside(gray, m)
-    edges = cv2.Canny(gray, float(low), float(high)) > 0
-    return float(edges.mean() if m is None else edges[m].mean())
-
-
-def _replicate_outside(gray: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``gray`` with every pixel outside ``m`` set to its nearest pixel inside.
-
-    A border's strong outline would otherwise promote weak picture edges
-    connected to it through Canny's hysteresis.
-    """
-    src = np.where(m, 0, 255).astype(np.uint8)
-    _, label = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 3,
-                                               labelType=cv2.DIST_LABEL_PIXEL)
-    inside = np.flatnonzero(m.ravel())
-    lut = np.concatenate([[0], gray.ravel()[inside]]).astype(np.uint8)
-    return lut[label]
+    if m is None or m.all():
+        edges = cv2.Canny(gray, float(low), float(high)) > 0
+        return float(edges.mean())
+    # gradients whose 3x3 support leaves the mask are set to 0: a border's strong
+    # outline can neither be an edge nor promote weak picture edges through Canny's
+    # hysteresis
+    dx = cv2.Sobel(gray, cv2.CV_16S, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    dy = cv2.Sobel(gray, cv2.CV_16S, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    support = cv2.erode(m.astype(np.uint8), np.ones((3, 3), np.uint8),
+                        borderType=cv2.BORDER_CONSTANT, borderValue=0) == 0
+    dx[support] = 0
+    dy[support] = 0
+    edges = cv2.Canny(dx, dy, float(low), float(high)) > 0
+    return float(edges[m].mean())
 
 
 def sharpness(frame, mask=None) -> float:
@@ -289,9 +308,30 @@ def sharpness(frame, mask=None) -> float:
         uniform or linear-ramp frame.
     """
     f = as_frame(frame)
-    lap = cv2.Laplacian(luma(f), cv2.CV_64F, ksize=1)
     m = resolve_mask(mask, f)
-    return float(lap.var() if m is None else lap[m].var())
+    h = f.shape[0]
+    if h <= 2 * STRIP_ROWS:
+        lap = cv2.Laplacian(luma(f), cv2.CV_64F, ksize=1)
+        return float(lap.var() if m is None else lap[m].var())
+    # strips of rows, each read with one row of context (memory of a strip); the
+    # variance from sums about the first strip's mean (numerically safe)
+    n, s1, s2, ref = 0, 0.0, 0.0, None
+    for r0 in range(0, h, STRIP_ROWS):
+        r1 = min(h, r0 + STRIP_ROWS)
+        p0, p1 = max(0, r0 - 1), min(h, r1 + 1)
+        lap = cv2.Laplacian(luma(f[p0:p1]), cv2.CV_64F, ksize=1)[r0 - p0:r1 - p0]
+        if m is not None:
+            lap = lap[m[r0:r1]]
+        if lap.size == 0:
+            continue
+        if ref is None:
+            ref = float(lap.mean())
+        d = lap.ravel() - ref
+        n += d.size
+        s1 += float(d.sum())
+        s2 += float(d @ d)
+    mean = s1 / n
+    return float(max(0.0, s2 / n - mean * mean))
 
 
 def _pair_measures(a, b, mask, data_range, with_ssim):

@@ -16,6 +16,7 @@ import numpy as np
 from ..types import InputError
 from ._border import border_mask
 from ._common import as_frame, check_mask, check_pair, resolve_mask
+from ._frames import sq_diff_sum
 
 __all__ = ["CORNER_TOL_PX", "IDENTITY_PX", "rmscd", "corner_error", "register_pair",
            "registration_stats"]
@@ -55,12 +56,8 @@ def rmscd(reference, registered, mask=None) -> float:
         frames; a constant offset ``d`` on all three channels gives ``d*sqrt(3)``.
     """
     a, b = check_pair(reference, registered, ("reference", "registered"))
-    m = resolve_mask(mask, a, b)
-    d = b.astype(np.float64) - a.astype(np.float64)
-    d *= d
-    if d.ndim == 3:
-        d = d.sum(axis=2)
-    return float(math.sqrt(d.mean() if m is None else d[m].mean()))
+    total, count = sq_diff_sum(b, a, resolve_mask(mask, a, b))
+    return float(math.sqrt(total / count))
 
 
 def corner_error(estimated, truth, shape) -> float:
