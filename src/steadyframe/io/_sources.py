@@ -235,7 +235,10 @@ class PyAVFileSource:
             for vf in frames:
                 self._note(vf)
                 yield vf
-        if self._yielded < self._packet_count and self._rereadable():
+        # (from the start only when nothing came out: frames without timestamps
+        # cannot be told apart from the ones already yielded)
+        if (self._yielded < self._packet_count and self._rereadable()
+                and (self._last_pts is not None or self._yielded == 0)):
             for vf in self._recover_tail(self._last_pts):
                 self._note(vf)
                 yield vf
