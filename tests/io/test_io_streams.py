@@ -146,3 +146,21 @@ def test_truncated_file_loses_no_decodable_frame(tmp_path, frac):
     assert any("of the 40 frames" in e for e in errs)
     with open_source(cut) as src:  # a second pass finds the same frames
         assert [f.pts for f in src] == pts
+
+
+def test_only_files_and_folders_are_rereadable(tmp_path):
+    clip = make_clip(tmp_path / "c.mkv", pattern_frames(N, 64, 48))
+    with open_source(clip) as src:
+        assert src.rereadable and src.info.rereadable
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    t = _feed_fifo(fifo, clip.read_bytes())
+    with open_source(fifo) as src:
+        assert not src.rereadable
+        list(src)
+    t.join(10)
+    port, t, _ = _serve_once(clip.read_bytes(), True)
+    with open_source(f"http://127.0.0.1:{port}/c.mkv") as src:
+        assert not src.rereadable and not src.is_live  # a second pass would need a new connection
+        list(src)
+    t.join(10)

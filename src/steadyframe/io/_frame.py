@@ -107,6 +107,12 @@ class VideoInfo:
         the backend does not say.
     duration : float or None
         Seconds, when the container states it.
+    rereadable : bool
+        Whether opening the source again reads the same frames without a
+        new network connection or a writer on the other end of a pipe:
+        true for regular files and image folders only.  A run that needs
+        two passes over a source that is not rereadable must make do with
+        one (or refuse).
     """
 
     path: str
@@ -120,6 +126,7 @@ class VideoInfo:
     is_live: bool
     codec: str = ""
     duration: float | None = None
+    rereadable: bool = False
 
 
 def normalize_rotation(degrees: float | int | None) -> int:

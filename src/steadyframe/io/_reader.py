@@ -37,6 +37,10 @@ class VideoSource:
     rotation : int
         Counter-clockwise degrees (0/90/180/270) applied to make frames upright.
     has_audio, is_live : bool
+    rereadable : bool
+        Whether a second pass (a new iteration, or opening it again) reads
+        the same frames: regular files and image folders, not pipes,
+        devices, cameras or URLs (see :class:`VideoInfo`).
     codec : str
     duration : float or None
     decode_errors : list of str
@@ -64,6 +68,7 @@ class VideoSource:
         self.rotation: int = info.rotation
         self.has_audio: bool = info.has_audio
         self.is_live: bool = info.is_live
+        self.rereadable: bool = info.rereadable
         self.codec: str = info.codec
         self.duration: float | None = info.duration
         self.decode_errors: list[str] = []

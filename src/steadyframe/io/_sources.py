@@ -124,6 +124,7 @@ class PyAVFileSource:
             is_live=live,
             codec=s.codec_context.name or "",
             duration=duration,
+            rereadable=self._rereadable(),
         )
 
     # -- opening and probing
@@ -354,7 +355,7 @@ class PyAVFileSource:
         """Treat the opened source as a stream that can be read only once
         (unknown length, no re-opening)."""
         self._live = True
-        self.info = dataclasses.replace(self.info, is_live=True, frame_count=None)
+        self.info = dataclasses.replace(self.info, is_live=True, frame_count=None, rereadable=False)
 
     @staticmethod
     def _chain(first, rest):
@@ -411,6 +412,7 @@ class ImageFolderSource:
             is_live=False,
             codec="images",
             duration=len(files) / fps,
+            rereadable=True,
         )
 
     def frames(self, start: int, errors: list[str], planes: bool = False) -> Iterator[Frame]:
