@@ -160,3 +160,33 @@ def test_atomic_path_errors_are_one_line(tmp_path):
         with atomic_path(tmp_path / "x.png", "plot") as tmp:
             tmp.unlink()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_video_sink_mode_follows_the_umask(tmp_path):
+    from steadyframe.io import write_frames
+
+    old = os.umask(0o077)
+    try:
+        write_frames(tmp_path / "o.mkv", pattern_frames(2, 32, 24), 30, codec="ffv1")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "o.mkv").stat().st_mode & 0o777 == 0o600
+    (tmp_path / "o.mkv").chmod(0o644)
+    write_frames(tmp_path / "o.mkv", pattern_frames(3, 32, 24), 30, codec="ffv1")  # replacing keeps the mode
+    assert (tmp_path / "o.mkv").stat().st_mode & 0o777 == 0o644
+
+
+def test_video_sink_temporary_that_cannot_be_created_is_one_output_error(tmp_path, monkeypatch):
+    import errno
+    import tempfile
+
+    from steadyframe.io import VideoSink
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "mkstemp", full)
+    with pytest.raises(OutputError) as ei:
+        VideoSink(tmp_path / "o.mp4", width=32, height=24, fps=30)
+    assert "No space left" in str(ei.value) and "\n" not in str(ei.value)
+    assert list(tmp_path.iterdir()) == []
