@@ -5,14 +5,13 @@ import pytest
 
 from steadyframe.config import FitConfig
 from steadyframe.motion import ESTIMATORS, fit_motion, reject_moving
-from steadyframe.motion.estimators import check_estimator, estimator_settings, magsac_models, magsac_support
+from steadyframe.motion.estimators import check_estimator, estimator_settings, magsac_support
 from steadyframe.types import MotionFit, OptionError
 
 from ._synth import SIZE, TOL, TRUTH, apply, corner_error, make_pairs, oracle_error, ORACLE_MARGIN
 
 ALL_MODELS = ["translation", "rigid", "similarity", "affine", "homography"]
-CASES = ([(e, m) for e in ("ransac", "acontrario") for m in ALL_MODELS] + [("rigid2pt", "rigid")]
-         + [("magsac", m) for m in magsac_models()])
+CASES = [(e, m) for e in ("ransac", "magsac", "acontrario") for m in ALL_MODELS] + [("rigid2pt", "rigid")]
 
 
 def test_registry_names():
@@ -45,7 +44,7 @@ def test_lstsq_without_outliers(model):
     assert corner_error(fit.matrix, TRUTH[model]) < TOL[model]
 
 
-@pytest.mark.parametrize("estimator", ["ransac", "acontrario", "lstsq", "rigid2pt"])
+@pytest.mark.parametrize("estimator", ["ransac", "magsac", "acontrario", "lstsq", "rigid2pt"])
 def test_rigid_is_a_true_rotation(estimator):
     # data with 3 % zoom: a rigid fit must still have no scale
     src, dst, _ = make_pairs(TRUTH["similarity"], n=300, sigma=0.3, outliers=0.0, seed=23)
@@ -83,7 +82,7 @@ def test_too_few_inliers():
     src = g.uniform(0, 600, (37, 2))
     dst = apply(TRUTH["similarity"], src)
     dst[7:] = g.uniform(0, 600, (30, 2))  # only 7 consistent pairs
-    for est, model in [("ransac", "similarity"), ("magsac", "affine")]:
+    for est, model in [("ransac", "similarity"), ("magsac", "similarity"), ("magsac", "affine")]:
         fit = fit_motion(src, dst, FitConfig(estimator=est, model=model))
         assert not fit and fit.reason == "too few inliers: 7 < 12", (est, fit.reason)
 
@@ -195,22 +194,36 @@ def test_estimator_defaults_apply_only_when_unset():
     assert default and default.n_inliers == 260
 
 
-def test_magsac_refuses_models_it_cannot_fit():
-    assert set(magsac_models()) <= {"similarity", "affine", "homography"}
-    src, dst, _ = make_pairs(TRUTH["similarity"], n=100, seed=34)
-    for model in ALL_MODELS:
-        if model in magsac_models():
-            check_estimator(model, "magsac")
-            assert fit_motion(src, dst, FitConfig(model=model, estimator="magsac"))
-        else:  # no quiet fallback to another estimator
-            with pytest.raises(OptionError, match="magsac"):
-                check_estimator(model, "magsac")
-            with pytest.raises(OptionError, match="magsac"):
-                fit_motion(src, dst, FitConfig(model=model, estimator="magsac"))
+@pytest.mark.parametrize("model", ALL_MODELS)
+def test_magsac_is_magsac_for_every_model(model):
+    src, dst, _ = make_pairs(TRUTH[model], n=300, sigma=0.5, outliers=0.3, seed=34)
+    r = ESTIMATORS.get("magsac")(src.astype(float), dst.astype(float), model,
+                                 FitConfig(model=model, estimator="magsac"), np.random.default_rng(0), SIZE)
+    opencv = model in ("affine", "homography") and magsac_support().get(model)
+    assert r.info["backend"] == ("opencv.USAC_MAGSAC" if opencv else "steadyframe.magsac")
+    assert r.model and corner_error(r.model.matrix, TRUTH[model]) < TOL[model]
+
+
+def test_magsac_weights_and_loss():
+    from steadyframe.motion.magsac import K_SIGMA, magsac_loss, magsac_weight
+
+    sm = 0.6
+    cut = K_SIGMA * sm
+    r = np.linspace(0.0, 3.0, 61)
+    w, loss = magsac_weight(r, sm), magsac_loss(r, sm)
+    assert np.all(np.diff(w) <= 0) and w[0] > 0 and np.all(w[r >= cut] < 1e-12) and w[r < cut - 0.1].min() > 0
+    assert np.all(np.diff(loss) >= 0) and loss[0] == 0
+    assert np.allclose(loss[r >= cut], loss[-1]) and magsac_loss(np.inf, sm) == pytest.approx(loss[-1])
+    # the loss is the integral of r * w(r): its derivative gives the weight back
+    h = 1e-6
+    mid = r[(r > 0.05) & (r < cut - 0.05)]
+    d = (magsac_loss(mid + h, sm) - magsac_loss(mid - h, sm)) / (2 * h)
+    np.testing.assert_allclose(d, mid * magsac_weight(mid, sm), rtol=1e-4)
+    assert K_SIGMA == pytest.approx(3.6437, abs=1e-4)  # 0.99 quantile of the chi distribution, 4 dof
 
 
 def test_check_estimator():
-    for est in ("ransac", "acontrario", "lstsq"):
+    for est in ("ransac", "magsac", "acontrario", "lstsq"):
         for model in ALL_MODELS:
             check_estimator(model, est)
     check_estimator("rigid", "rigid2pt")
@@ -224,7 +237,40 @@ def test_check_estimator():
 
 def test_fit_motion_is_deterministic():
     src, dst, _ = make_pairs(TRUTH["homography"], seed=32)
-    for est in ["ransac", "acontrario"] + (["magsac"] if "homography" in magsac_models() else []):
+    for est in ["ransac", "magsac", "acontrario"]:
         cfg = FitConfig(model="homography", estimator=est, seed=3)
         a, b = fit_motion(src, dst, cfg), fit_motion(src, dst, cfg)
         np.testing.assert_array_equal(a.matrix, b.matrix)
+    for est in ["magsac", "rigid2pt"]:  # our own randomised estimators
+        cfg = FitConfig(model="rigid", estimator=est, seed=3)
+        a, b = fit_motion(src, dst, cfg), fit_motion(src, dst, cfg)
+        np.testing.assert_array_equal(a.matrix, b.matrix)
+
+
+@pytest.mark.parametrize("model", ALL_MODELS)
+def test_own_magsac_fits_every_model(model):
+    from steadyframe.motion import MODELS
+    from steadyframe.motion.magsac import magsac
+
+    src, dst, truth = make_pairs(TRUTH[model], n=500, sigma=1.0, outliers=0.4, seed=35)
+    m, inl = magsac(src, dst, MODELS.get(model), threshold=2.5, max_iterations=1000, confidence=0.995, rng=0)
+    assert m and inl.shape == (500,)
+    err = corner_error(m.matrix, TRUTH[model])
+    assert err < TOL[model] and err < oracle_error(model, src, dst, truth) + ORACLE_MARGIN
+    assert np.count_nonzero(inl & ~truth) < 0.05 * truth.sum()
+
+
+@pytest.mark.parametrize("model", ["translation", "rigid", "similarity"])
+def test_own_magsac_bad_data(model):
+    from steadyframe.motion import MODELS
+    from steadyframe.motion.magsac import magsac
+
+    cls = MODELS.get(model)
+    same = np.tile([[10.0, 10.0]], (30, 1))
+    bad = [(np.zeros((0, 2)), np.zeros((0, 2))), (np.full((20, 2), np.nan), np.zeros((20, 2))),
+           (np.zeros((5, 2)), np.zeros((6, 2)))]
+    if model != "translation":
+        bad.append((same, same + 1))  # coincident points fix no rotation
+    for src, dst in bad:
+        m, _ = magsac(src, dst, cls, threshold=2.0, rng=0)
+        assert not m and m.reason

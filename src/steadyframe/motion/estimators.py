@@ -9,13 +9,15 @@
     our generic :func:`~steadyframe.motion.ransac.ransac` for translation and
     rigid (OpenCV has no true rigid estimator: its "partial" affine has a scale).
 ``magsac``
-    OpenCV USAC MAGSAC++ (``cv2.USAC_MAGSAC``) for homography
-    (``cv2.findHomography``) and affine (``cv2.estimateAffine2D``), when the
-    installed OpenCV supports it (probed once, :func:`magsac_models`).
-    OpenCV has no MAGSAC++ for the other models (``estimateAffinePartial2D``
-    takes no USAC method), so translation, rigid and similarity are refused
-    with an OptionError (:func:`check_estimator`) rather than quietly fitted
-    by another estimator.
+    MAGSAC++ for every model: OpenCV USAC MAGSAC++ (``cv2.USAC_MAGSAC``) for
+    homography (``cv2.findHomography``) and affine (``cv2.estimateAffine2D``)
+    when the installed OpenCV supports it (probed once, :func:`magsac_support`);
+    our own MAGSAC++ scoring and sigma-consensus++ refinement
+    (:mod:`~steadyframe.motion.magsac`) for translation, rigid and similarity,
+    which OpenCV's MAGSAC++ does not fit (``estimateAffinePartial2D`` takes no
+    USAC method), and for the others where the probe fails.  ``info["backend"]``
+    says which ran.  ``threshold`` is the largest noise scale marginalised over
+    and the residual limit of the reported inliers.
 ``rigid2pt``
     The comparative study's two-point rigid RANSAC
     (:mod:`~steadyframe.motion.rigid2pt`); the ``rigid`` model only -- any
@@ -47,12 +49,13 @@ from ..config import FitConfig
 from ..types import MotionFit, OptionError
 from .acontrario import acontrario as _acontrario
 from .consensus import background_consensus
+from .magsac import magsac as _magsac
 from .rigid2pt import DEFAULT_ITERATIONS as _R2_K, DEFAULT_THRESHOLD as _R2_THR, rigid2pt as _rigid2pt
 from .models import MODELS, FailedEstimation, Homography, Similarity, Affine
 from .ransac import _refit, ransac
 
 __all__ = ["ESTIMATORS", "Estimate", "fit_motion", "reject_moving", "magsac_support",
-           "magsac_models", "check_estimator", "estimator_settings", "ESTIMATOR_DEFAULTS",
+           "check_estimator", "estimator_settings", "ESTIMATOR_DEFAULTS",
            "SCALE_RANGE"]
 
 ESTIMATORS: Registry = Registry("estimator")
@@ -126,33 +129,17 @@ def magsac_support() -> dict[str, bool]:
     return dict(_MAGSAC_CACHE)
 
 
-def magsac_models() -> tuple[str, ...]:
-    """The motion models the ``magsac`` estimator can fit with this OpenCV."""
-    sup = magsac_support()
-    return tuple(m for m in ("similarity", "affine", "homography") if sup.get(m))
-
-
 def check_estimator(model: str, estimator: str) -> None:
     """Raise :class:`~steadyframe.types.OptionError` unless ``estimator`` can fit ``model``.
 
-    Unknown names raise (listing the choices), as do ``rigid2pt`` with a model
-    other than ``rigid`` and ``magsac`` with a model OpenCV's MAGSAC++ does not
-    fit here (see :func:`magsac_models`).  Meant for configuration time: the
-    same check runs again in :func:`fit_motion`.
+    Unknown names raise (listing the choices), as does ``rigid2pt`` with a
+    model other than ``rigid``; every other estimator fits every model.  Meant
+    for configuration time: the same check runs again in :func:`fit_motion`.
     """
     ESTIMATORS.get(estimator)
     MODELS.get(model)
     if estimator == "rigid2pt" and model != "rigid":
         raise OptionError(f"estimator 'rigid2pt' fits the rigid model only, not {model!r}")
-    if estimator == "magsac":
-        ok = magsac_models()
-        if not ok:
-            raise OptionError("estimator 'magsac' needs OpenCV's USAC MAGSAC++, which this "
-                              "OpenCV does not provide; choose another estimator")
-        if model not in ok:
-            raise OptionError(f"estimator 'magsac' (OpenCV MAGSAC++) fits the {' and '.join(ok)} "
-                              f"model{'s' if len(ok) > 1 else ''} only, not {model!r}; choose one "
-                              "of those models or another estimator (ransac, acontrario)")
 
 
 def estimator_settings(cfg: FitConfig) -> tuple[float, int]:
@@ -191,23 +178,22 @@ def _est_ransac(src, dst, model, cfg, rng, frame_size):
 
 @ESTIMATORS.register("magsac")
 def _est_magsac(src, dst, model, cfg, rng, frame_size):
-    """OpenCV MAGSAC++ for the models it supports (others refused)."""
-    check_estimator(model, "magsac")
+    """MAGSAC++: OpenCV's for homography / affine where it has them, ours otherwise."""
     thr = cfg.threshold
+    sup = magsac_support()
     info = {"backend": "opencv.USAC_MAGSAC"}
-    if model == "homography":
+    if model == "homography" and sup.get("homography"):
         H, _ = cv2.findHomography(_cv_pts(src), _cv_pts(dst), cv2.USAC_MAGSAC, thr,
                                   maxIters=cfg.iterations, confidence=cfg.confidence)
         return _from_cv(Homography, H, src, dst, thr, info)
-    if model == "affine":
+    if model == "affine" and sup.get("affine"):
         M, _ = cv2.estimateAffine2D(_cv_pts(src), _cv_pts(dst), method=cv2.USAC_MAGSAC,
                                     ransacReprojThreshold=thr, maxIters=cfg.iterations,
                                     confidence=cfg.confidence)
         return _from_cv(Affine, M, src, dst, thr, info)
-    M, _ = cv2.estimateAffinePartial2D(_cv_pts(src), _cv_pts(dst), method=cv2.USAC_MAGSAC,
-                                       ransacReprojThreshold=thr, maxIters=cfg.iterations,
-                                       confidence=cfg.confidence)
-    return _from_cv(Similarity, M, src, dst, thr, info)
+    m, inl = _magsac(src, dst, MODELS.get(model), threshold=thr, max_iterations=cfg.iterations,
+                     confidence=cfg.confidence, rng=rng)
+    return Estimate(m, inl, {"backend": "steadyframe.magsac"})
 
 
 @ESTIMATORS.register("rigid2pt")
