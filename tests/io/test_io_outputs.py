@@ -165,15 +165,15 @@ def test_atomic_path_errors_are_one_line(tmp_path):
 def test_video_sink_mode_follows_the_umask(tmp_path):
     from steadyframe.io import write_frames
 
-    old = os.umask(0o077)
+    old = os.umask(0o002)
     try:
         write_frames(tmp_path / "o.mkv", pattern_frames(2, 32, 24), 30, codec="ffv1")
     finally:
         os.umask(old)
-    assert (tmp_path / "o.mkv").stat().st_mode & 0o777 == 0o600
-    (tmp_path / "o.mkv").chmod(0o644)
+    assert (tmp_path / "o.mkv").stat().st_mode & 0o777 == 0o664  # not mkstemp's 0600
+    (tmp_path / "o.mkv").chmod(0o640)
     write_frames(tmp_path / "o.mkv", pattern_frames(3, 32, 24), 30, codec="ffv1")  # replacing keeps the mode
-    assert (tmp_path / "o.mkv").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "o.mkv").stat().st_mode & 0o777 == 0o640
 
 
 def test_video_sink_temporary_that_cannot_be_created_is_one_output_error(tmp_path, monkeypatch):
