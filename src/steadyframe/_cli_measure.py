@@ -202,8 +202,10 @@ def add_parsers(sub) -> None:
     s.set_defaults(func=_cmd_synth)
 
     e = sub.add_parser("evaluate", help="measure how steady a video is (and how much steadier than its original)",
-                       description="Inter-frame MSE/PSNR/SSIM, ITF, edge density, sharpness, motion "
-                                   "intensity, RMSCD/reliability, black border; with --reference also "
+                       description="Inter-frame MSE/PSNR/SSIM, ITF, edge density, sharpness (over the "
+                                   "picture, border fill excluded), roughness and high-frequency jitter "
+                                   "measured on the frames, motion intensity, RMSCD/reliability, border "
+                                   "fill; with --reference also "
                                    "stabilized-vs-original curves and the bundled-paths cropping, "
                                    "distortion and stability; with --ideal the residual jitter. "
                                    "Definitions: docs/metrics.md.")

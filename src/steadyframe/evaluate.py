@@ -6,9 +6,14 @@ JSON-ready dict (``steadyframe evaluate --json`` prints it). Every metric comes
 from :mod:`steadyframe.metrics` (definitions there and in ``docs/metrics.md``);
 this module only streams the frames through them and states what it did.
 
-Memory is bounded: the main pass holds the previous frame of each stream and
-per-frame *scalars*; the bundled-paths scores and the residual jitter re-read
-the files in their own streamed passes.
+Memory is bounded by a window of frames: the main pass holds the current and
+previous frame of each stream, their masks and per-frame *scalars*; the
+bundled-paths scores and the residual jitter re-read the files in their own
+streamed passes. It grows with the frame size, not with the clip's length.
+
+Every image measure of frame i is taken over the *measuring region*: the pixels
+that are picture (not border fill, :class:`steadyframe.metrics.BorderTracker`)
+in every stream at frame i, eroded by 3 px (:func:`steadyframe.metrics.content_region`).
 
 Result keys (``None`` wherever a value is undefined -- never NaN or inf)
 =========================================================================
@@ -26,13 +31,17 @@ Result keys (``None`` wherever a value is undefined -- never NaN or inf)
 ``video``, ``reference`` (None without a reference): the clip summary
     * ``interframe``: ``pairs`` (N-1), ``mse_mean``, ``mse_std``,
       ``psnr_mean_db``, ``psnr_std_db``, ``ssim_mean``, ``ssim_std`` -- MSE,
-      PSNR and SSIM of consecutive frames (whole frames);
-    * ``itf_db`` -- ITF = mean inter-frame PSNR (each capped at 100 dB);
-      ``itf_content_db`` -- the same over pixels that are content (not black
-      border) in both frames of each pair;
-    * ``edge_density_mean`` (Canny 100/200, black border excluded),
-      ``sharpness_mean`` (Laplacian variance, black border excluded),
-      ``black_border_mean``, ``black_border_max`` (fractions of the frame);
+      PSNR and SSIM of consecutive frames over both frames' measuring regions;
+    * ``itf_db`` -- ITF = mean inter-frame PSNR (each capped at 100 dB) over
+      the same regions; ``itf_whole_frame_db`` -- the same over whole frames,
+      border included;
+    * ``edge_density_mean`` (Canny 100/200), ``sharpness_mean`` (Laplacian
+      variance), both over the measuring region; ``black_border_mean``,
+      ``black_border_max`` (border-fill fractions of the frame);
+    * ``output_motion``: ``roughness_px`` (RMS second difference of the
+      frame-centre track measured on the frames, px/frame^2), ``hf_jitter_px``
+      (its high-frequency part, px), ``failed_pairs``
+      (:class:`steadyframe.metrics.OutputMotion`);
     * ``motion``: ``mean_displacement_px`` (mean inter-frame displacement of a
       3x3 lattice of frame points under the estimated motion),
       ``intensity`` (``low`` < 1 px <= ``medium`` < 3 px <= ``high``),
@@ -40,14 +49,16 @@ Result keys (``None`` wherever a value is undefined -- never NaN or inf)
       block has no estimated motion), ``segment_frames`` (30),
       ``estimated_pairs``, ``fallback_pairs`` and ``status_counts`` (the
       :class:`~steadyframe.types.FitStatus` of each pair);
-    * ``registration`` (seed 002, consecutive frames registered with the
-      estimated motion): ``mean_rmscd``, ``variability`` (population std),
-      ``reliability`` (correct / attempted), ``attempted``, ``succeeded``,
-      ``correct``, ``criterion``;
+    * ``registration`` ("A Real-time Scheme of Video Stabilization for Mobile
+      Surveillance Robot"; consecutive frames registered with the estimated
+      motion): ``mean_rmscd``, ``variability`` (population std),
+      ``reliability`` (correct / attempted, already-registered pairs correct),
+      ``attempted``, ``succeeded``, ``correct``, ``already_registered``,
+      ``criterion``;
     * ``textured`` (bool): False when the clip has no texture (mean
       Laplacian variance < 2 and mean edge density < 0.001; flagged).
 ``comparison`` (None without a reference)
-    Video frame i against reference frame i, over the content pixels of both:
+    Video frame i against reference frame i, over the measuring region:
     ``frames``, ``mse_mean``, ``psnr_mean_db``, ``ssim_mean``.
 ``bundled`` (None without a reference or with ``bundled=False``)
     ``cropping``, ``cropping_area``, ``distortion`` (min), ``distortion_mean``,
@@ -116,13 +127,15 @@ MOTION_ESTIMATOR = ("steadyframe.analysis.MotionAnalyzer with the default config
                     "displacement = mean |M p - p| over a 3x3 lattice of frame points; pairs whose "
                     "motion was predicted or assumed (identity) count as not estimated")
 REGISTRATION_CRITERION = (
-    "frame i+1 is registered onto frame i by warping it with the estimated motion; the attempt "
-    "succeeded when the motion came from a real fit (status ok or direct, not predicted or "
-    "identity) and the pixels that are content in frame i, in frame i+1 and in the warped frame "
-    "(black border excluded, eroded by 2 px) "
-    f"overlap on at least {MIN_OVERLAP:.0%} of the frame; it is correct when it succeeded and "
-    "RMSCD(frame i, warped frame i+1) <= RMSCD(frame i, unwarped frame i+1) on those same pixels "
-    "(registering did not make the alignment worse than doing nothing)")
+    "frame i+1 is registered onto frame i by warping it with the estimated motion; every pair is "
+    "an attempt; it succeeded when the motion came from a real fit (status ok or direct, not "
+    "predicted or identity) and the picture of frame i and the warped picture of frame i+1 "
+    f"(border fill excluded, eroded by 2 px) overlap on at least {MIN_OVERLAP:.0%} of the frame; "
+    "it is correct when the frames were already registered (their content moved less than "
+    f"{ALREADY_PX:g} px by phase correlation: leaving them as they are is the right registration), "
+    "or when it succeeded and RMSCD(frame i, warped frame i+1) over that overlap <= RMSCD(frame i, "
+    "unwarped frame i+1) over the picture of both frames (registering did not make the alignment "
+    "worse than doing nothing)")
 
 Progress = Callable[[str, int, "int | None"], None]
 
@@ -661,8 +674,12 @@ def evaluate(video: str | os.PathLike, reference: str | os.PathLike | None = Non
             "trim": bool(trim),
             "segment_frames": segment,
             "psnr_cap_db": M.PSNR_CAP,
-            "interframe_mask": "whole frame (itf_content_db: content pixels of both frames)",
-            "comparison_mask": "content pixels (not black border) of both frames",
+            "interframe_mask": ("picture of every stream in both frames, eroded 3 px "
+                                "(itf_whole_frame_db: whole frames)"),
+            "comparison_mask": "picture of every stream, eroded 3 px",
+            "border_rule": ("dark (luma <= 24), flat (5x5 std <= 3), connected to the frame edge, "
+                            "outside the picture's convex hull where the hull meets picture, at "
+                            "the clip's fill level"),
             "motion_estimator": MOTION_ESTIMATOR,
             "registration_criterion": REGISTRATION_CRITERION,
             "texture_threshold": {"sharpness_below": TEXTURE_SHARPNESS,

@@ -1,4 +1,8 @@
-"""Motion-intensity classes from mean inter-frame displacement (seed 000)."""
+"""Motion-intensity classes from mean inter-frame displacement.
+
+The three classes of the dual-channel ORB/SuperPoint stabilizer for mine-rescue
+robots: static monitoring, mobile operation, impact interference.
+"""
 
 from __future__ import annotations
 
@@ -49,8 +53,8 @@ def motion_intensity(displacements) -> str:
     ``m = mean(|d_i|)`` over the finite entries (NaN / inf, e.g. failed motion
     estimates, are skipped); the class is ``"low"`` if ``m < 1``, ``"medium"``
     if ``1 <= m < 3`` and ``"high"`` if ``m >= 3`` (pixels,
-    :data:`INTENSITY_BOUNDS`; seed 000: static monitoring, mobile operation,
-    impact interference).
+    :data:`INTENSITY_BOUNDS`; the classes stand for static monitoring, mobile
+    operation and impact interference).
 
     Parameters
     ----------

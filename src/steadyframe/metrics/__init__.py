@@ -11,19 +11,22 @@ Conventions
   B weights; MSE, PSNR and RMSCD do not depend on the order).
 * Frame sequences are any iterables (lists, generators, ``(N, H, W[, 3])``
   stacks) and are **streamed**: at most the previous frame (or its features)
-  is held.
+  is held. Measures over large frames work in strips of rows.
 * ``mask`` arguments: ``None`` (every pixel), an ``(H, W)`` bool array
-  (True = use), or ``"auto"`` = content pixels of both frames, i.e. without
-  the *black border*: pixels whose every channel is ``<= 8`` and which are
-  4-connected through such pixels to the frame edge (:func:`valid_mask`,
-  :func:`black_border_fraction`).
+  (True = use), or ``"auto"`` = :func:`content_region` of the frames: the
+  pixels that are picture in every frame (border fill found by
+  :func:`border_mask`: dark, flat, edge-connected, outside the picture's
+  convex hull where the hull meets picture -- robust to compression, not
+  fooled by dark scenery), eroded by 3 px (:data:`ERODE_PX`).
+  :func:`valid_mask` is the older, simpler rule (every channel ``<= 8`` and
+  connected to the edge), kept for the bundled-paths keypoint mask.
 * Bad input raises :class:`steadyframe.types.InputError` with a one-line
   message: frames of different sizes, a sequence with fewer than 2 frames
   ("needs at least 2 frames"), different frame counts, empty masks.
   Undefined scores are never returned as NaN scalars: see ``bundled_scores``.
 
-Frame-pair measures (seeds 000, 001, 003)
-=========================================
+Frame-pair measures
+===================
 * ``mse(a, b)`` = ``1/(P C) sum_p sum_c (a - b)^2`` over P pixels, C channels
   (intensity^2).
 * ``psnr(a, b, data_range=255)`` = ``10 log10(data_range^2 / MSE)`` dB;
@@ -34,38 +37,50 @@ Frame-pair measures (seeds 000, 001, 003)
   K2 = 0.03; mean over the map (border of 5 px excluded; with a mask, over
   the pixels whose whole window lies in the mask). In [-1, 1], 1 = identical.
 * ``edge_density(frame, 100, 200)`` = fraction of pixels set by
-  ``cv2.Canny`` on the uint8 luma, in [0, 1] (seed 001 "edginess").
+  ``cv2.Canny`` on the uint8 luma, in [0, 1] (the "edginess" of "Feature
+  Matching-Based Algorithm: A Comprehensive Comparative Analysis for Video
+  Stabilization"); with a mask, gradients reaching outside it are zeroed.
 * ``sharpness(frame)`` = variance of ``cv2.Laplacian`` (4-neighbour kernel)
-  of the luma, intensity^2 (seed 001).
+  of the luma, intensity^2 (same paper).
 
 Sequence measures
 =================
 * ``interframe_series(frames)``: ``{"mse", "psnr", "ssim"}``, (N-1,) arrays,
   entry i for frames (i, i+1).
-* ``itf(frames)`` = interframe transformation fidelity (seed 003) =
+* ``itf(frames)`` = interframe transformation fidelity ("Video
+  Stabilization for Aerial Video Surveillance") =
   ``1/(N-1) sum_k min(PSNR(f_k, f_{k+1}), 100)`` dB.
 * ``compare_series(stabilized, original)``: ``{"mse", "psnr", "ssim"}``,
-  (N,) arrays, entry i for (stabilized_i, original_i) (seed 000), black
-  border excluded by default.
+  (N,) arrays, entry i for (stabilized_i, original_i), border fill
+  excluded by default.
+* ``OutputMotion`` / ``roughness_from_frames``: the motion left in a video,
+  measured on its frames (phase correlation of consecutive luma planes at
+  about 320 px wide, border fill left out): ``roughness`` = RMS second
+  difference of the frame-centre track, px/frame^2; ``hf_jitter`` = RMS of
+  the track minus its Gaussian-smoothed self (sigma = 7.5 frames), px.
 
-Motion intensity (seed 000)
-===========================
+Motion intensity
+================
+Classes of the dual-channel ORB/SuperPoint stabilizer for mine-rescue robots.
 ``m`` = mean inter-frame displacement in px: ``"low"`` if m < 1,
 ``"medium"`` if 1 <= m < 3, ``"high"`` if m >= 3 (:data:`INTENSITY_BOUNDS`
 = (1.0, 3.0)). ``intensity_segments`` classifies blocks of 30 displacements;
 ``motion_displacements`` turns 3x3 inter-frame motions into mean
 displacements of a 3x3 lattice of frame points.
 
-Registration (seed 002)
-=======================
+Registration ("A Real-time Scheme of Video Stabilization for Mobile Surveillance Robot")
+=======================================================================================
 * ``rmscd(ref, reg)`` = ``sqrt(1/P sum_p sum_c (reg - ref)^2)`` (sum over
   colour channels, mean over pixels), intensity units.
 * ``registration_stats(...)``: ``mean_rmscd`` and ``variability`` (population
   std) over the succeeded attempts; ``reliability`` = correct / attempted,
-  *correct* being, by the first available criterion: (1) succeeded and mean
+  an already-registered pair (``already_registered``) counting as correct,
+  otherwise *correct* being, by the first available criterion: (1) succeeded and mean
   corner error < 2 px against ground truth (:func:`corner_error`); (2)
   succeeded and RMSCD(registered) <= RMSCD(unregistered, i.e. identity
   alignment); (3) succeeded (flagged: only fit success is known).
+* ``register_pair(ref, test, motion)``: RMSCD of the registered and of the
+  unregistered alignment, each over the pixels valid in its own coordinates.
 
 Bundled-paths scores (Liu, Yuan, Tan, Sun, "Bundled camera paths for video stabilization", SIGGRAPH 2013)
 ========================================================================================================

@@ -41,7 +41,7 @@ SSIM_WIN = 11
 #: Frames with more pixels than this get their SSIM map in strips of rows (same
 #: value, bounded memory: the whole-frame map of a 12-megapixel frame needs
 #: about a dozen float64 images of its size).
-SSIM_STRIP_PIXELS = 1 << 20
+SSIM_STRIP_PIXELS = 1 << 18
 
 
 #: Rows of a frame handled at once by the pixel-difference measures (memory stays
