@@ -76,6 +76,15 @@ def test_output_on_an_input(clip, tmp_path):
     check_outputs(["http://example.invalid/x.mp4", 0, None], {"video": tmp_path / "o.mp4"})  # not files
 
 
+def test_image_output_inside_an_input_image_folder(tmp_path):
+    imgs = tmp_path / "frames"
+    imgs.mkdir()
+    _error(imgs, {"plot": imgs / "plot.png"}, "input image folder")
+    _error([imgs], {"plot": tmp_path / "frames" / "." / "plot.PNG"}, "input image folder")
+    check_outputs(imgs, {"plot": imgs / "plot.svg", "video": imgs / "o.mp4", "transforms": imgs / "t.csv"})
+    check_outputs(imgs, {"plot": tmp_path / "plot.png"})
+
+
 def test_folder_missing_directory_or_device(clip, tmp_path):
     _error(clip, {"plot": tmp_path / "no" / "p.png"}, "does not exist", "plot")
     (tmp_path / "d.png").mkdir()

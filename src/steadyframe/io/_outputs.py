@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from ..types import OutputError
+from ._sources import IMAGE_EXTENSIONS
 from ._writer import CODECS, _codec_key
 
 __all__ = ["check_outputs", "check_target", "OUTPUT_KINDS"]
@@ -97,7 +98,8 @@ def check_outputs(inputs, outputs: Mapping[str, "str | os.PathLike | None"], *,
     OutputError
         One line naming the output: its folder is missing or not writable,
         it is a directory or a device, its extension does not fit its kind,
-        it is the same file as an input, or two outputs are the same file.
+        it is the same file as an input, it is an image written into an
+        input image folder, or two outputs are the same file.
     OptionError
         ``codec`` or ``panels_codec`` is unknown.
     ValueError
@@ -119,6 +121,9 @@ def check_outputs(inputs, outputs: Mapping[str, "str | os.PathLike | None"], *,
         for i in ins:
             if _same_file(ap, i):
                 raise OutputError(f"{what} {out} is the same file as the input {i}; choose another path")
+            if ap.suffix.lower() in IMAGE_EXTENSIONS and i.is_dir() and _same_file(ap.parent, i):
+                raise OutputError(f"{what} {out} would become a frame of the input image folder {i}; "
+                                  f"write it elsewhere")
         if exts is None:
             c = key if kind == "video" else pkey
             exts, fits = CODECS[c].extensions, f"codec {c}"
