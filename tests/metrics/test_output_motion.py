@@ -124,3 +124,14 @@ def test_bad_input():
         om.push(np.zeros((90, 160), np.uint8), np.ones((10, 10), bool))
     with pytest.raises(InputError, match="at least 2 frames"):
         roughness_from_frames([np.zeros((90, 160), np.uint8)])
+
+
+def test_faint_texture_everywhere_is_not_taken_for_a_border(scene):
+    """A low-contrast wall is flat step to step, yet it is picture, and it registers."""
+    faint = (128 + 0.06 * (scene.astype(np.float32) - 128)).astype(np.uint8)
+    path = _shaky_path(n=20, seed=7)
+    frames = _clip(faint, path)
+    assert (np.abs(np.diff(frames[0].astype(int), axis=1)) <= 3).mean() > 0.9
+    res = roughness_from_frames(frames)
+    assert res["failed_pairs"] == 0
+    assert res["roughness_px"] == pytest.approx(roughness_of_track(path), rel=0.1)

@@ -42,6 +42,10 @@ JITTER_CUTOFF = 15.0
 #: Largest step between neighbouring pixels (0-255 luma, at the registration
 #: resolution) still counted as flat when trimming borders without a mask.
 FLAT_STEP = 3
+#: Longest flat run, as a fraction of the line, still taken for a border: longer
+#: runs are flat picture (a white wall), which is kept (it costs the
+#: registration nothing, and trimming it could leave nothing to register).
+MAX_RUN = 0.3
 #: Pixels of the valid region given up next to its edge (registration scale).
 ERODE_PX = 3
 #: Phase-correlation peaks below this response mean "no reliable match".
@@ -84,9 +88,10 @@ def flat_border_mask(gray: np.ndarray, step: float = FLAT_STEP) -> np.ndarray:
     neighbour step is ``<= step`` is border (black fill and horizontally
     replicated edges both qualify); likewise from the right edge, and along
     each column from the top and bottom edges.  A lone edge pixel is not a
-    border.  Returns an (H, W) bool array, True = content.  Flat picture
-    content touching the edge (a clear sky) is trimmed too, which costs a
-    registration nothing: it has no texture to register.
+    border, nor a run longer than :data:`MAX_RUN` of the line.  Returns an
+    (H, W) bool array, True = content.  Flat picture content touching the edge
+    (a clear sky) may be trimmed too, which costs a registration nothing: it
+    has no texture to register.
     """
     g = np.asarray(gray)
     if g.dtype != np.uint8:
@@ -102,9 +107,10 @@ def flat_border_mask(gray: np.ndarray, step: float = FLAT_STEP) -> np.ndarray:
         last = length - 2 - np.argmax(np.ascontiguousarray(edge_steps[:, ::-1]), axis=1)
         first[~has] = length - 1
         last[~has] = 0
-        start = np.where(first > 0, first + 1, 0).astype(np.int16)
+        cap = MAX_RUN * length
+        start = np.where((first > 0) & (first < cap), first + 1, 0).astype(np.int16)
         tail = length - 2 - last
-        stop = np.where(tail > 0, last + 1, length).astype(np.int16)
+        stop = np.where((tail > 0) & (tail < cap), last + 1, length).astype(np.int16)
         return start, stop
 
     left, right = runs(step_x, w)
