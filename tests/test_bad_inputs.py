@@ -468,6 +468,17 @@ def test_signal_during_render_leaves_nothing_behind(corpus, tmp_path, sig):
     assert sorted(x.name for x in out.iterdir()) == ["o.mp4"]  # no hidden .part file
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP here")
+def test_ignored_hangup_stays_ignored(corpus, tmp_path):
+    """Started under ``nohup`` (SIGHUP ignored), a hangup does not stop the run."""
+    out = tmp_path / "o.mp4"
+    p = subprocess.run([sys.executable, "-c", _KILL_AT_FRAME, "SIGHUP", "stabilize", str(corpus["good"]), str(out),
+                        "-q"], capture_output=True, text=True, timeout=120,
+                       preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    assert p.returncode == 0, p.stderr
+    assert len(read_frames(out)) == N
+
+
 def test_closed_stdout_ends_quietly(corpus, tmp_path):
     """``steadyframe stabilize ... --json | head -c 0``: the reader is gone before the summary."""
     r, w = os.pipe()

@@ -223,8 +223,8 @@ def _stop_signals_interrupt():
     old = {}
     for sig in _STOP_SIGNALS:
         try:
-            if sig != signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN:
-                continue  # e.g. started under nohup: keep ignoring SIGHUP
+            if signal.getsignal(sig) == signal.SIG_IGN:
+                continue  # started under nohup, or as a background job: keep ignoring it
             old[sig] = signal.signal(sig, handler)
         except (OSError, ValueError):
             pass
