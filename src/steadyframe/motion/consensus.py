@@ -76,6 +76,8 @@ _FORGET_AFTER = 3
 HYPOTHESES = 256
 #: The best-scoring minimal hypotheses refined by least squares (local optimisation).
 _LOCAL_OPT = 5
+#: Hypotheses are searched on at most this many pairs (a random subset).
+_MAX_SEARCHED = 600
 #: Weighted least-squares rounds of the final refit.
 _REFIT_ROUNDS = 3
 #: Two-point samples closer than this fraction of the frame diagonal are skipped
@@ -379,14 +381,17 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
     onehot[np.arange(nv), cy * cols + cx] = 1.0
     want = max(int(hypotheses), 1)
     min_sep = _MIN_SEPARATION * math.hypot(span_x, span_y)
-    everyone = np.arange(nv)
+    # hypotheses are searched on a random subset of a large set of pairs;
+    # motions are compared on all of them
+    search = (np.sort(rng.choice(nv, _MAX_SEARCHED, replace=False)) if nv > _MAX_SEARCHED
+              else np.arange(nv))
 
     # the best-spread motion, then the best one among the pairs it leaves out
-    A, _ = _best_motion(kind_cls, kind, vs, vd, everyone, threshold, onehot, want, min_sep, rng)
+    A, _ = _best_motion(kind_cls, kind, vs, vd, search, threshold, onehot, want, min_sep, rng)
     if A is None:
         return undecided
     sa, _, inl_a = _score(A[None], vs, vd, threshold, onehot)
-    rest = np.flatnonzero(~inl_a[0])
+    rest = search[~inl_a[0][search]]
     B, sb, inl_b = None, np.zeros(1), None
     if rest.size >= 3:
         B, _ = _best_motion(kind_cls, kind, vs, vd, rest, threshold, onehot, want, min_sep, rng)
