@@ -105,13 +105,14 @@ def _print_eval(r: dict, report: str | None) -> None:
         ("inter-frame SSIM", lambda c: _fmt(c["interframe"]["ssim_mean"], ".4f")),
         ("inter-frame MSE", lambda c: _fmt(c["interframe"]["mse_mean"], ".1f")),
         ("ITF, whole frame", lambda c: _fmt(c["itf_whole_frame_db"], ".2f", " dB")),
-        ("roughness (frames)", lambda c: _fmt(c["output_motion"]["roughness_px"], ".3f", " px/f²")),
+        ("roughness (on frames)", lambda c: _fmt(c["output_motion"]["roughness_px"], ".3f",
+                                                 " px/f²")),
         ("high-freq. jitter", lambda c: _fmt(c["output_motion"]["hf_jitter_px"], ".3f", " px")),
         ("motion", lambda c: f"{_fmt(c['motion']['mean_displacement_px'], '.2f', ' px')} "
                              f"({c['motion']['intensity'] or 'n/a'})"),
         ("edge density", lambda c: _fmt(c["edge_density_mean"], ".4f")),
         ("sharpness (Lap. var)", lambda c: _fmt(c["sharpness_mean"], ".1f")),
-        ("black border", lambda c: _fmt(100 * c["black_border_mean"] if c["black_border_mean"] is not None
+        ("border fill", lambda c: _fmt(100 * c["black_border_mean"] if c["black_border_mean"] is not None
                                         else None, ".2f", " %")),
         ("RMSCD mean / std", lambda c: f"{_fmt(c['registration']['mean_rmscd'], '.2f')} / "
                                        f"{_fmt(c['registration']['variability'], '.2f')}"),

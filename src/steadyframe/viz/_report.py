@@ -92,7 +92,7 @@ def _fig_comparison(result: dict) -> str | None:
         ax.plot(np.arange(y.size), y, color="#2ca02c", lw=1.2)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].set_title("stabilized frame i vs original frame i (black border excluded)")
+    axes[0].set_title("stabilized frame i vs original frame i (border fill of either excluded)")
     axes[-1].set_xlabel("frame i")
     return _png(fig)
 
@@ -272,9 +272,12 @@ def _summary_rows(result: dict) -> list[tuple[str, str, str]]:
 
     rows = [
         ("ITF: mean inter-frame PSNR", *both(lambda c: c["itf_db"], ".2f", " dB")),
-        ("ITF over the whole frame (border included)", *both(lambda c: c["itf_whole_frame_db"], ".2f", " dB")),
-        ("roughness measured on the frames", *both(lambda c: c["output_motion"]["roughness_px"], ".3f", " px/frame²")),
-        ("high-frequency jitter measured on the frames", *both(lambda c: c["output_motion"]["hf_jitter_px"], ".3f", " px")),
+        ("ITF over the whole frame (border included)",
+         *both(lambda c: c.get("itf_whole_frame_db"), ".2f", " dB")),
+        ("roughness, measured on the frames",
+         *both(lambda c: (c.get("output_motion") or {}).get("roughness_px"), ".3f", " px/frame²")),
+        ("high-frequency jitter, measured on the frames",
+         *both(lambda c: (c.get("output_motion") or {}).get("hf_jitter_px"), ".3f", " px")),
         ("inter-frame PSNR std", *both(lambda c: c["interframe"]["psnr_std_db"], ".2f", " dB")),
         ("inter-frame SSIM mean", *both(lambda c: c["interframe"]["ssim_mean"], ".4f")),
         ("inter-frame MSE mean", *both(lambda c: c["interframe"]["mse_mean"], ".1f")),
@@ -286,8 +289,8 @@ def _summary_rows(result: dict) -> list[tuple[str, str, str]]:
          *both(lambda c: f"{c['motion']['estimated_pairs']} / {c['motion']['fallback_pairs']}")),
         ("Canny edge density mean", *both(lambda c: c["edge_density_mean"], ".4f")),
         ("Laplacian-variance sharpness mean", *both(lambda c: c["sharpness_mean"], ".1f")),
-        ("black border mean", *both(lambda c: pct(c["black_border_mean"]), ".2f", " %")),
-        ("black border max", *both(lambda c: pct(c["black_border_max"]), ".2f", " %")),
+        ("border fill mean", *both(lambda c: pct(c["black_border_mean"]), ".2f", " %")),
+        ("border fill max", *both(lambda c: pct(c["black_border_max"]), ".2f", " %")),
         ("RMSCD mean (consecutive frames)", *both(lambda c: c["registration"]["mean_rmscd"], ".2f")),
         ("RMSCD variability (std)", *both(lambda c: c["registration"]["variability"], ".2f")),
         ("registration reliability", *both(lambda c: c["registration"]["reliability"], ".3f")),
