@@ -142,52 +142,48 @@ class _Field:
     """How one FrameReport field is stored.
 
     ``kind``: ``matrix`` (3x3, 9 numbers), ``enum``, ``int``, ``float``,
-    ``time`` (float or None), ``str``, ``json`` (dicts and lists; a JSON text
-    cell in CSV).
+    ``str``, ``bool`` or ``json`` (dicts, lists, anything else: JSON data in
+    a JSON line, JSON text in a CSV cell).  ``optional``: None is a value
+    (an ``X | None`` annotation); a non-finite optional float is None.
     """
 
     name: str
     key: str
     kind: str
     default: Any
+    optional: bool = False
     enum: type | None = None
 
 
-def _kind_of(f: dataclasses.Field) -> tuple[str, Any, type | None]:
+def _kind_of(f: dataclasses.Field) -> _Field:
+    """The storage of dataclass field ``f``: by its default value, else its annotation."""
     if f.default is not dataclasses.MISSING:
-        sample = f.default
+        default = f.default
     elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        sample = f.default_factory()  # type: ignore[misc]
+        default = f.default_factory()  # type: ignore[misc]
     else:
-        sample = dataclasses.MISSING
+        default = dataclasses.MISSING
     t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-    if isinstance(sample, np.ndarray):
-        return "matrix", sample, None
-    if isinstance(sample, Enum):
-        return "enum", sample, type(sample)
-    if isinstance(sample, (dict, list, tuple)):
-        return "json", sample, None
-    if isinstance(sample, bool) or t == "bool":
-        return "json", sample, None
-    if isinstance(sample, int) or t == "int":
-        return "int", sample, None
-    if sample is None and "float" in t:
-        return "time", sample, None
-    if isinstance(sample, float) or t.startswith("float"):
-        return "float", sample, None
-    if isinstance(sample, str) or t == "str":
-        return "str", sample, None
-    return "json", sample, None
+    t = t.replace(" ", "")
+    optional = "None" in t.split("|") or t.startswith("Optional[")
+    base = t[len("Optional["):-1] if t.startswith("Optional[") else "|".join(x for x in t.split("|") if x != "None")
+    key = _KEYS.get(f.name, f.name)
+    if isinstance(default, np.ndarray) or base in ("np.ndarray", "ndarray"):
+        return _Field(f.name, key, "matrix", default, optional)
+    if isinstance(default, Enum):
+        return _Field(f.name, key, "enum", default, optional, type(default))
+    kinds = {bool: "bool", int: "int", float: "float", str: "str"}
+    for typ, kind in kinds.items():
+        if type(default) is typ or base == typ.__name__:
+            return _Field(f.name, key, kind, default, optional)
+    return _Field(f.name, key, "json", default, optional)
 
 
-def _report_fields() -> tuple[_Field, ...]:
-    out = []
-    for f in dataclasses.fields(FrameReport):
-        kind, default, enum = _kind_of(f)
-        out.append(_Field(f.name, _KEYS.get(f.name, f.name), kind, default, enum))
-    return tuple(out)
+def _report_fields(cls=FrameReport) -> tuple[_Field, ...]:
+    return tuple(_kind_of(f) for f in dataclasses.fields(cls))
 
 
+_REPORT = FrameReport
 _FIELDS = _report_fields()
 
 
@@ -198,11 +194,13 @@ def _encode(fd: _Field, v):
 
 
 def _decode(fd: _Field, v) -> Any:
-    """The FrameReport value of field ``fd`` from its stored form ``v`` (None: missing)."""
+    """The FrameReport value of field ``fd`` from its stored (JSON) form ``v``; None: missing."""
     k, key = fd.kind, fd.key
-    if v is None or (isinstance(v, str) and v == "" and k != "str"):
+    if v is None:
         if fd.default is dataclasses.MISSING or k == "matrix":
             raise _Bad(f"{key} is missing")
+        if fd.optional:
+            return None
         return copy.deepcopy(fd.default)
     if k == "matrix":
         return _motion(v, key) if fd.name == "motion" else _matrix(v, key)
@@ -215,25 +213,24 @@ def _decode(fd: _Field, v) -> Any:
     if k == "int":
         return _need_int(v, key)
     if k == "float":
-        return _need_float(v, key)
-    if k == "time":
         x = _need_float(v, key)
-        return x if math.isfinite(x) else None
+        return None if fd.optional and not math.isfinite(x) else x
     if k == "str":
         if not isinstance(v, str):
             raise _Bad(f"{key} must be a string, got {_short(v)}")
         return v
-    # json
-    if isinstance(v, str) and not isinstance(fd.default, str):
-        try:
-            v = json.loads(v)
-        except (ValueError, RecursionError):
-            raise _Bad(f"{key} is not valid JSON") from None
-    if isinstance(fd.default, dict) and not isinstance(v, dict):
-        raise _Bad(f"{key} must be an object, got {_short(v)}")
-    if isinstance(fd.default, dict) and any(not isinstance(x, (int, float)) or isinstance(x, bool)
-                                            for x in v.values()):
-        raise _Bad(f"{key} must map names to numbers")
+    if k == "bool":
+        if not isinstance(v, bool):
+            raise _Bad(f"{key} must be true or false, got {_short(v)}")
+        return v
+    if isinstance(fd.default, dict):
+        if not isinstance(v, dict):
+            raise _Bad(f"{key} must be an object, got {_short(v)}")
+        if fd.name == "timings_ms" and any(not isinstance(x, (int, float)) or isinstance(x, bool)
+                                           for x in v.values()):
+            raise _Bad(f"{key} must map names to numbers")
+    elif isinstance(fd.default, (list, tuple)) and not isinstance(v, list):
+        raise _Bad(f"{key} must be a list, got {_short(v)}")
     return v
 
 
@@ -292,12 +289,35 @@ def _csv_columns() -> tuple[list[str], list[str]]:
 _CSV_SCALARS, _CSV_MATS = _csv_columns()
 
 
-def _csv_cell(v) -> Any:
+_CSV_FIELD = {fd.key: fd for fd in _FIELDS}
+
+
+def _csv_kind(key: str) -> str | None:
+    fd = _CSV_FIELD.get(key)
+    return fd.kind if fd is not None else None
+
+
+def _csv_cell(key: str, v) -> Any:
+    """A CSV cell: "" for None, JSON text for JSON and bool fields, else the value."""
     if v is None:
         return ""
-    if isinstance(v, (dict, list)):
+    if _csv_kind(key) in ("json", "bool"):
         return json.dumps(v, default=str)
     return v
+
+
+def _csv_value(key: str, cell: str):
+    """The JSON-form value of one CSV cell; an empty cell is None (missing),
+    except for a string field that cannot be None (the empty string)."""
+    fd = _CSV_FIELD.get(key)
+    if cell == "" and (fd is None or fd.kind != "str" or fd.optional):
+        return None
+    if _csv_kind(key) in ("json", "bool"):
+        try:
+            return json.loads(cell)
+        except (ValueError, RecursionError):
+            raise _Bad(f"{key} is not valid JSON") from None
+    return cell
 
 
 def write_log(path: str | os.PathLike, log: TransformsLog) -> Path:
@@ -322,7 +342,7 @@ def write_log(path: str | os.PathLike, log: TransformsLog) -> Path:
                     w = csv.writer(f)
                     w.writerow(scalars + [f"{m}_{k}" for m in mats for k in range(9)])
                     for row in _rows(log):
-                        w.writerow([_csv_cell(row[c]) for c in scalars] + [v for m in mats for v in row[m]])
+                        w.writerow([_csv_cell(c, row[c]) for c in scalars] + [v for m in mats for v in row[m]])
                     if log.summary:
                         f.write("# summary " + json.dumps(_json_value(log.summary), default=str) + "\n")
                 else:
@@ -343,10 +363,10 @@ def _report(row: dict) -> tuple[FrameReport, dict[str, np.ndarray], float]:
     kw = {fd.name: _decode(fd, row.get(fd.key)) for fd in _FIELDS}
     mats = {m: _matrix(row.get(m), m) for m in _PLAN_MATS}
     z = row.get("zoom")
-    zoom = 1.0 if z is None or z == "" else _need_float(z, "zoom", finite=True)
+    zoom = 1.0 if z is None else _need_float(z, "zoom", finite=True)
     if zoom <= 0:
         raise _Bad(f"zoom must be positive, got {z!r}")
-    return FrameReport(**kw), mats, zoom
+    return _REPORT(**kw), mats, zoom
 
 
 def _text(path: Path) -> str:
@@ -442,12 +462,15 @@ def _csv_records(path: Path, text: str):
             yield line, _Bad(f"{len(cells)} cells, the table has {len(columns)} columns")
             continue
         rec: dict[str, Any] = dict(zip(columns, cells))
-        row: dict[str, Any] = {k: v for k, v in rec.items()
-                               if not any(k.startswith(m + "_") for m in _CSV_MATS)}
+        try:
+            row: dict[str, Any] = {k: _csv_value(k, v) for k, v in rec.items()
+                                   if not any(k.startswith(m + "_") for m in _CSV_MATS)}
+        except _Bad as e:
+            yield line, e
+            continue
         for m in _CSV_MATS:
-            row[m] = [rec.get(f"{m}_{k}") for k in range(9)]
-            if all(x is None for x in row[m]):
-                row[m] = None
+            cells9 = [rec.get(f"{m}_{k}") for k in range(9)]
+            row[m] = None if all(x is None for x in cells9) else [None if x == "" else x for x in cells9]
         yield line, row
 
 

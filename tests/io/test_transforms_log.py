@@ -33,8 +33,12 @@ def _value(f: dataclasses.Field, i: int, rng):
     if isinstance(default, Enum):
         members = list(type(default))
         return members[i % len(members)]
+    if f.name == "label":  # str | None
+        return [None, "left", ""][i % 3] or None
     if isinstance(default, dict):
         return {"features": float(rng.uniform(0, 9)), "fit": float(i) / 7}
+    if isinstance(default, list):
+        return [i, "x", [1.5, None], {"k": True}][: i % 5]
     if isinstance(default, bool):
         return bool(i % 2)
     if isinstance(default, int):
@@ -46,10 +50,9 @@ def _value(f: dataclasses.Field, i: int, rng):
     raise AssertionError(f"no test value for FrameReport.{f.name}; extend _value")
 
 
-def _log(n=5, seed=0) -> TransformsLog:
+def _log(n=5, seed=0, cls=FrameReport) -> TransformsLog:
     rng = np.random.default_rng(seed)
-    reports = [FrameReport(**{f.name: _value(f, i, rng) for f in dataclasses.fields(FrameReport)})
-               for i in range(n)]
+    reports = [cls(**{f.name: _value(f, i, rng) for f in dataclasses.fields(cls)}) for i in range(n)]
     mats = [rng.normal(size=(n, 3, 3)) for _ in range(3)]
     header = {"source": "in.mp4", "width": 64, "height": 48, "fps": 30.0, "frames": n,
               "config": {"channel": {"name": "klt"}}}
@@ -76,6 +79,39 @@ def test_every_report_field_round_trips(tmp_path, ext):
         np.testing.assert_array_equal(getattr(back, m), getattr(log, m))
     assert back.summary == log.summary
     assert back.header["config"] == log.header["config"] and back.header["format"] == FORMAT
+
+
+@dataclasses.dataclass
+class _Extended(FrameReport):
+    """FrameReport as other engineers might grow it: every kind of field."""
+
+    flag: bool = False
+    score: float | None = None
+    count: int = 0
+    tags: list = dataclasses.field(default_factory=list)
+    extra: dict = dataclasses.field(default_factory=dict)
+    label: str | None = None
+    mode: FitStatus = FitStatus.OK
+
+
+@pytest.mark.parametrize("ext", EXTS)
+def test_fields_added_to_the_report_round_trip_without_a_change(tmp_path, ext, monkeypatch):
+    import steadyframe.transforms_log as tl
+
+    fields = tl._report_fields(_Extended)
+    monkeypatch.setattr(tl, "_REPORT", _Extended)
+    monkeypatch.setattr(tl, "_FIELDS", fields)
+    monkeypatch.setattr(tl, "_CSV_FIELD", {fd.key: fd for fd in fields})
+    scalars, mats = tl._csv_columns()
+    monkeypatch.setattr(tl, "_CSV_SCALARS", scalars)
+    monkeypatch.setattr(tl, "_CSV_MATS", mats)
+    assert {"flag", "score", "count", "tags", "extra", "label", "mode"} <= set(scalars)
+    log = _log(6, cls=_Extended)
+    back = read_log(write_log(tmp_path / f"t{ext}", log))
+    for r, b in zip(log.reports, back.reports):
+        assert isinstance(b, _Extended)
+        for f in dataclasses.fields(_Extended):
+            assert _same(getattr(r, f.name), getattr(b, f.name)), (f.name, getattr(r, f.name), getattr(b, f.name))
 
 
 @pytest.mark.parametrize("ext", EXTS)
