@@ -335,7 +335,7 @@ def write_log(path: str | os.PathLike, log: TransformsLog) -> Path:
         raise OutputError(f"cannot write transforms log {path}: directory {path.parent} does not exist")
     with atomic_path(path, "transforms log") as tmp:
         try:
-            with open(tmp, "w", newline="", encoding="utf-8") as f:
+            with open(tmp, "w", newline="", encoding="utf-8", errors="backslashreplace") as f:
                 if path.suffix.lower() == ".csv":
                     f.write("# " + json.dumps(_json_value(header), default=str) + "\n")
                     scalars, mats = _CSV_SCALARS, _CSV_MATS

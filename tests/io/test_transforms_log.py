@@ -292,3 +292,48 @@ def test_mutated_valid_logs_give_a_log_or_input_error(tmp_path, data, ext):
     p = tmp_path / f"m{ext}"
     p.write_bytes("".join(lines).encode("utf-8", "surrogatepass"))  # lone surrogates: invalid UTF-8
     _read_or_input_error(p)
+
+
+_text_values = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=20)
+_finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@st.composite
+def _reports(draw):
+    n = draw(st.integers(1, 4))
+    out = []
+    for i in range(n):
+        kw = {}
+        for f in dataclasses.fields(FrameReport):
+            if f.name == "index":
+                kw[f.name] = i * draw(st.integers(1, 3)) + (out[-1].index + 1 if out else 0)
+            elif f.name == "time":
+                kw[f.name] = draw(st.none() | _finite)
+            elif f.name in ("n_keypoints", "n_matches", "n_inliers"):
+                kw[f.name] = draw(st.integers(0, 10**12))
+            elif f.name == "rmse":
+                kw[f.name] = draw(_finite | st.just(float("nan")))
+            elif f.name == "status":
+                kw[f.name] = draw(st.sampled_from(list(FitStatus)))
+            elif f.name == "motion":
+                kw[f.name] = np.eye(3) + np.array(draw(st.lists(st.floats(-0.5, 0.5), min_size=9, max_size=9))
+                                                  ).reshape(3, 3) * np.array([[1, 1, 100], [1, 1, 100], [0, 0, 0]])
+            elif f.name == "timings_ms":
+                kw[f.name] = draw(st.dictionaries(_text_values, _finite, max_size=3))
+            elif f.default is not dataclasses.MISSING and isinstance(f.default, str):
+                kw[f.name] = draw(_text_values)
+        out.append(FrameReport(**kw))
+    return out
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(reports=_reports(), ext=st.sampled_from(EXTS))
+def test_any_valid_reports_round_trip(tmp_path, reports, ext):
+    n = len(reports)
+    rng = np.random.default_rng(n)
+    log = TransformsLog({"source": "in.mp4"}, reports, *[rng.normal(size=(n, 3, 3)) for _ in range(3)],
+                        rng.uniform(1, 2, n))
+    back = read_log(write_log(tmp_path / f"p{ext}", log))
+    for r, b in zip(reports, back.reports):
+        for f in dataclasses.fields(FrameReport):
+            assert _same(getattr(r, f.name), getattr(b, f.name)), (f.name, getattr(r, f.name), getattr(b, f.name))
