@@ -200,6 +200,19 @@ def test_sharpness_in_strips_equals_the_whole_frame(big_photo, monkeypatch):
     mask = np.ones(big_photo.shape[:2], bool)
     mask[100:180, 50:90] = False
     whole = (sharpness(big_photo), sharpness(big_photo, mask=mask))
+    monkeypatch.setattr(_frames, "STRIP_PIXELS", 1000)
     monkeypatch.setattr(_frames, "STRIP_ROWS", 48)   # 320 rows: 7 strips
     strips = (sharpness(big_photo), sharpness(big_photo, mask=mask))
     assert strips == pytest.approx(whole, rel=1e-9)
+
+
+def test_pixel_differences_in_strips_equal_the_whole_frame(big_photo, monkeypatch):
+    from steadyframe.metrics import _frames
+
+    b = cv2.GaussianBlur(big_photo, (0, 0), 1.0)
+    mask = np.ones(big_photo.shape[:2], bool)
+    mask[:, :100] = False
+    whole = (mse(big_photo, b), mse(big_photo, b, mask=mask))
+    monkeypatch.setattr(_frames, "STRIP_PIXELS", 1000)
+    monkeypatch.setattr(_frames, "STRIP_ROWS", 48)
+    assert (mse(big_photo, b), mse(big_photo, b, mask=mask)) == pytest.approx(whole, rel=1e-12)

@@ -44,19 +44,23 @@ SSIM_WIN = 11
 SSIM_STRIP_PIXELS = 1 << 18
 
 
-#: Rows of a frame handled at once by the pixel-difference measures (memory stays
-#: that of a strip of rows in float64, whatever the frame size).
+#: Frames with more pixels than this are handled in strips of :data:`STRIP_ROWS`
+#: rows by the pixel-difference measures and the Laplacian variance (memory stays
+#: that of a strip in float64, whatever the frame size).
+STRIP_PIXELS = 1 << 20
 STRIP_ROWS = 128
 
 
 def sq_diff_sum(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None) -> tuple[float, int]:
     """Sum over the selected pixels of ``sum_c (a - b)^2``, and the pixel count.
 
-    Computed in float64 over strips of :data:`STRIP_ROWS` rows.
+    Computed in float64, over strips of :data:`STRIP_ROWS` rows for frames
+    larger than :data:`STRIP_PIXELS`.
     """
+    rows = a.shape[0] if a.shape[0] * a.shape[1] <= STRIP_PIXELS else STRIP_ROWS
     total, count = 0.0, 0
-    for r0 in range(0, a.shape[0], STRIP_ROWS):
-        sl = slice(r0, r0 + STRIP_ROWS)
+    for r0 in range(0, a.shape[0], rows):
+        sl = slice(r0, r0 + rows)
         d = a[sl].astype(np.float64)
         d -= b[sl]
         d *= d
@@ -309,8 +313,8 @@ def sharpness(frame, mask=None) -> float:
     """
     f = as_frame(frame)
     m = resolve_mask(mask, f)
-    h = f.shape[0]
-    if h <= 2 * STRIP_ROWS:
+    h, w = f.shape[:2]
+    if h * w <= STRIP_PIXELS:
         lap = cv2.Laplacian(luma(f), cv2.CV_64F, ksize=1)
         return float(lap.var() if m is None else lap[m].var())
     # strips of rows, each read with one row of context (memory of a strip); the
@@ -329,7 +333,7 @@ def sharpness(frame, mask=None) -> float:
         d = lap.ravel() - ref
         n += d.size
         s1 += float(d.sum())
-        s2 += float(d @ d)
+        s2 += float(np.square(d).sum())   # (no BLAS: its threads stall on a busy machine)
     mean = s1 / n
     return float(max(0.0, s2 / n - mean * mean))
 
