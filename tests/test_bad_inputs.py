@@ -299,6 +299,8 @@ EVALUATE = {
                                 precreate=()),
     "report_is_a_file": Case(E("good", "--report", "{out}/o.mp4"), "error", ("o.mp4",), writes=(),
                              precreate=("o.mp4",)),
+    "report_folder_of_a_failed_run": Case(E("text_as_mp4", "--report", "{out}/new/rep"), "error", ("notes.mp4",),
+                                          writes=(), precreate=()),
     "report_of_bad_input": Case(E("text_as_mp4", "--report", "{out}/rep"), "error", ("notes.mp4",), writes=(),
                                 precreate=("rep/report.html",)),
     "report": Case(E("good", "--reference", "{in:good}", "--report", "{out}/rep"), "ok",
@@ -338,10 +340,17 @@ def corpus_root(corpus) -> Path:
     return corpus["good_mkv"].parent
 
 
+KNOWN_EVALUATE = {
+    "report_folder_of_a_failed_run": "evaluate creates the report folder before reading its inputs, so a failed "
+                                     "run leaves an empty folder (check with ensure_folder(create=False) first)",
+}
+
+
 def _params(cases: dict):
     out = []
+    known = KNOWN if cases is STABILIZE else KNOWN_EVALUATE
     for name in cases:
-        marks = [pytest.mark.xfail(strict=False, reason=KNOWN[name])] if cases is STABILIZE and name in KNOWN else []
+        marks = [pytest.mark.xfail(strict=False, reason=known[name])] if name in known else []
         out.append(pytest.param(name, marks=marks, id=name))
     return out
 

@@ -199,3 +199,18 @@ def test_video_sink_temporary_that_cannot_be_created_is_one_output_error(tmp_pat
         VideoSink(tmp_path / "o.mp4", width=32, height=24, fps=30)
     assert "No space left" in str(ei.value) and "\n" not in str(ei.value)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ensure_folder_can_check_without_creating(tmp_path):
+    from steadyframe.io import ensure_folder
+
+    target = tmp_path / "a" / "b"
+    assert ensure_folder(target, "report folder", create=False) == target
+    assert not (tmp_path / "a").exists()  # checking created nothing
+    (tmp_path / "f").write_text("x")
+    for bad in (tmp_path / "f", tmp_path / "f" / "sub"):
+        with pytest.raises(OutputError) as ei:
+            ensure_folder(bad, "report folder", create=False)
+        assert "report folder" in str(ei.value) and "file" in str(ei.value)
+    assert ensure_folder(target, "report folder").is_dir()
+    assert ensure_folder(target, "report folder", create=False) == target

@@ -119,11 +119,31 @@ def check_output_path(out, inp=None, *, codec: str = "h264") -> Path:
     return ap
 
 
-def ensure_folder(path, what: str = "output folder") -> Path:
-    """``path`` as an existing writable folder (created if needed), or OutputError naming ``what``."""
+def ensure_folder(path, what: str = "output folder", *, create: bool = True) -> Path:
+    """``path`` as an existing writable folder (created if needed), or OutputError naming ``what``.
+
+    With ``create=False`` nothing is created: it only checks that the folder
+    exists and is writable, or could be created (no file in the way, the
+    nearest existing parent is a writable folder), so that a run can check
+    its outputs before any work and create the folder only when it writes
+    into it (a failed run then leaves no empty folder behind).
+    """
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise OutputError(f"cannot write {what} {p}: it is a file, not a folder")
+    if not create:
+        if p.is_dir():
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise OutputError(f"{what} {p} is not writable")
+            return p
+        parent = Path(os.path.abspath(p)).parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise OutputError(f"cannot create {what} {p}: {parent} is a file, not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputError(f"cannot create {what} {p}: {parent} is not writable")
+        return p
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
