@@ -12,7 +12,7 @@ from steadyframe.bench.lowtexture import cloudy_sky, plaster_wall
 from steadyframe.bench.photos import load_photo
 from steadyframe.config import ChannelConfig, build_config
 from steadyframe.features import CHANNELS, make_channel
-from steadyframe.features.auto import AutoChannel, ladder, measure_scene
+from steadyframe.features.auto import AutoChannel, direct_trust, ladder, measure_scene
 from steadyframe.features.direct_align import align_frames
 from steadyframe.types import FitStatus
 
@@ -79,8 +79,9 @@ def test_scene_measure_tells_textured_low_texture_and_dark():
     dark = (_gray(photo) * 0.08).astype(np.uint8)
     m = measure_scene(dark)
     assert m.kind == "dark" and m.light < 20
-    assert ladder("textured", ["klt", "sift", "direct"]) == ["klt", "sift", "direct"]
-    assert ladder("low-texture", ["klt", "sift", "direct"])[0] == "direct"
+    assert ladder("textured", ["klt", "sift", "direct"]) == ["klt", "direct", "sift"]
+    assert ladder("low-texture", ["klt", "sift", "direct"]) == ["klt", "direct", "sift"]
+    assert direct_trust("textured") > direct_trust("low-texture") == direct_trust("dark")
 
 
 def test_auto_uses_klt_on_texture_and_direct_where_keypoints_fail(sky):

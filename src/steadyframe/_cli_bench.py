@@ -1,4 +1,4 @@
-"""``steadyframe bench accuracy`` and ``steadyframe bench ablation``.
+"""``steadyframe bench accuracy``, ``steadyframe bench lowlight`` and ``steadyframe bench ablation``.
 
 Added to the command line by :mod:`steadyframe.cli` (``_COMMAND_MODULES``).
 Errors are :class:`~steadyframe.types.SteadyframeError` subclasses (one line,
@@ -82,6 +82,22 @@ def _cmd_accuracy(args) -> int:
     return 0
 
 
+def _cmd_lowlight(args) -> int:
+    from .bench import lowlight as L
+
+    opts = {"channel": args.channel} if args.channel else {}
+    rows = []
+    if not args.video or args.synthetic:
+        rows.append(L.run_lowlight(None, size=_size(args.size), n_frames=args.frames, seed=args.seed, **opts))
+    for v in args.video or ():
+        rows.append(L.run_lowlight(v, max_frames=args.frames, **opts))
+    if args.json:
+        print(json.dumps(_clean(rows)))
+    else:
+        print(L.format_lowlight(rows))
+    return 0
+
+
 def _cmd_ablation(args) -> int:
     from .bench import ablation as B
 
@@ -140,6 +156,18 @@ def add_parsers(sub) -> None:
     a.add_argument("--json", action="store_true", help="print records and summary as one JSON document")
     a.add_argument("--quiet", "-q", action="store_true", help="no progress")
     a.set_defaults(func=_cmd_accuracy)
+
+    ll = bsub.add_parser("lowlight", help="high-frequency jitter removed in low light, with a moving lamp")
+    ll.add_argument("--video", action="append", metavar="PATH",
+                    help="also (or, without --synthetic, only) measure this video's first --frames frames "
+                         "(repeatable)")
+    ll.add_argument("--synthetic", action="store_true", help="measure the synthetic lamp clip as well as --video")
+    ll.add_argument("--frames", type=int, default=120, help="frames per clip (default: %(default)s)")
+    ll.add_argument("--size", default="480x272", help="synthetic clip size WxH (default: %(default)s)")
+    ll.add_argument("--seed", type=int, default=0, help="synthesis seed (default: %(default)s)")
+    ll.add_argument("--channel", choices=CHANNELS.names(), help="channel (default: the default settings')")
+    ll.add_argument("--json", action="store_true", help="print the rows as one JSON document")
+    ll.set_defaults(func=_cmd_lowlight)
 
     r = bsub.add_parser("ablation", help="seed 000's Table 4: detector refinements on the synthetic suite")
     r.add_argument("--channel", action="append", choices=sorted(ABLATION_ROWS),

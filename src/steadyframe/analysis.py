@@ -14,6 +14,8 @@ from it).
 from __future__ import annotations
 
 import logging
+import math
+import threading
 import time
 from collections import deque
 
@@ -25,7 +27,7 @@ from .features import make_channel
 from .motion import align_direct, fit_motion
 from .types import FitStatus, FrameReport, MotionFit
 
-__all__ = ["MotionAnalyzer", "prepare_gray", "analysis_scale"]
+__all__ = ["MotionAnalyzer", "prepare_gray", "analysis_scale", "mask_light_sources"]
 
 log = logging.getLogger(__name__)
 
@@ -41,8 +43,36 @@ def analysis_scale(width: int, cfg: AnalysisConfig, height: int | None = None) -
     return min(1.0, cfg.target_width / float(max(width, height or 0)))
 
 
+#: Low-light detection (:class:`_Preprocessor`): a clip whose analysis frames
+#: have a mean luma under ``DARK_ENTER`` or a 2nd-98th percentile spread under
+#: ``FLAT_ENTER`` grey levels is treated as low light; it leaves that state only
+#: when the running mean rises above ``DARK_LEAVE`` and the spread above
+#: ``FLAT_LEAVE`` (hysteresis: the analysis frame does not flicker between the
+#: two treatments).
+DARK_ENTER, DARK_LEAVE = 50.0, 65.0
+FLAT_ENTER, FLAT_LEAVE = 45.0, 60.0
+#: Weight of a new frame in the running light measures.
+LIGHT_EMA = 0.1
+#: Pixels at or above this (before equalisation) belong to a light source.
+SATURATED = 235
+#: Light-source blobs larger than this fraction of the frame are left alone
+#: (a bright window or sky is scene, not a lamp).
+MAX_LAMP_FRACTION = 0.15
+#: CLAHE clip limit used in low light when CLAHE was not asked for.
+LOW_LIGHT_CLAHE = 2.5
+
+
 class _Preprocessor:
-    """Grey, scaled, denoised (and optionally CLAHE-equalised) analysis frames."""
+    """Grey, scaled, denoised (and optionally CLAHE-equalised) analysis frames.
+
+    With ``cfg.low_light`` ``"auto"`` (the default when the setting is absent)
+    the light level is measured on every frame (mean luma and histogram spread,
+    on a subsample) and, once the clip is dark or its histogram compressed
+    (:data:`DARK_ENTER`, :data:`FLAT_ENTER`, with hysteresis), the frame gets a
+    stronger denoise (5x5 Gaussian), saturated light sources masked out
+    (:func:`mask_light_sources`) and CLAHE.  ``"on"`` always does so, ``"off"``
+    never; ``cfg.clahe`` still forces CLAHE in any light.
+    """
 
     def __init__(self, cfg: AnalysisConfig, width: int, height: int):
         self.cfg = cfg
@@ -50,21 +80,84 @@ class _Preprocessor:
         self.size = (max(16, int(round(width * self.scale))), max(16, int(round(height * self.scale))))
         self.scale = self.size[0] / float(width)
         self._clahe = cv2.createCLAHE(clipLimit=cfg.clahe_clip, tileGridSize=(8, 8)) if cfg.clahe else None
+        self._dark_clahe = cv2.createCLAHE(clipLimit=LOW_LIGHT_CLAHE, tileGridSize=(8, 8))
+        self.mode = str(getattr(cfg, "low_light", "auto"))
+        self._lock = threading.Lock()
+        self._luma: float | None = None
+        self._spread: float | None = None
+        #: Whether the low-light treatment is in force (``"auto"``: as last decided).
+        self.low_light = self.mode == "on"
+
+    def _decide(self, gray: np.ndarray) -> bool:
+        if self.mode != "auto":
+            return self.mode == "on"
+        sub = gray[::4, ::4]
+        lo, hi = np.percentile(sub, (2, 98))
+        m, spread = float(sub.mean()), float(hi - lo)
+        with self._lock:
+            if self._luma is None:
+                self._luma, self._spread = m, spread
+                self.low_light = m < DARK_ENTER or spread < FLAT_ENTER
+            else:
+                a = LIGHT_EMA
+                self._luma += a * (m - self._luma)
+                self._spread += a * (spread - self._spread)
+                if self.low_light:
+                    self.low_light = not (self._luma > DARK_LEAVE and self._spread > FLAT_LEAVE)
+                else:
+                    self.low_light = self._luma < DARK_ENTER or self._spread < FLAT_ENTER
+            return self.low_light
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         gray = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         if self.size != (gray.shape[1], gray.shape[0]):
             gray = cv2.resize(gray, self.size, interpolation=cv2.INTER_AREA)
+        dark = self._decide(gray)
         d = self.cfg.denoise
         if d == "gaussian":
-            gray = cv2.GaussianBlur(gray, (3, 3), 0)
+            gray = cv2.GaussianBlur(gray, (5, 5) if dark else (3, 3), 0)
         elif d == "median":
-            gray = cv2.medianBlur(gray, 3)
+            gray = cv2.medianBlur(gray, 5 if dark else 3)
         elif d == "bilateral":
             gray = cv2.bilateralFilter(gray, 5, 25, 5)
+        if dark:
+            gray = mask_light_sources(gray)
         if self._clahe is not None:
             gray = self._clahe.apply(gray)
+        elif dark:
+            gray = self._dark_clahe.apply(gray)
         return gray
+
+
+def mask_light_sources(gray: np.ndarray, level: int = SATURATED,
+                       max_fraction: float = MAX_LAMP_FRACTION) -> np.ndarray:
+    """``gray`` with its near-saturated blobs (lamps, their glare) filled smoothly.
+
+    Pixels at or above ``level`` form the blobs; each is grown by about its own
+    radius (the glare around a lamp) and filled with the surrounding image
+    blurred over that radius (a normalised convolution that leaves the blob
+    out), so a detector finds no corner on a light source or its rim, however
+    the source moves.  Returns ``gray`` itself when there is no blob, or when
+    the bright area exceeds ``max_fraction`` of the frame (a sky, a window).
+    """
+    bright = gray >= level
+    n = int(np.count_nonzero(bright))
+    if n == 0 or n > max_fraction * gray.size:
+        return gray
+    r = int(min(31, max(3, round(2.0 * math.sqrt(n / math.pi)))))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    mask = cv2.dilate(bright.astype(np.uint8), k) > 0
+    keep = (~mask).astype(np.float32)
+    sigma = float(r)
+    num = cv2.GaussianBlur(gray.astype(np.float32) * keep, (0, 0), sigma)
+    den = cv2.GaussianBlur(keep, (0, 0), sigma)
+    fill = num / np.maximum(den, 1e-3)
+    far = den < 1e-3
+    if far.any():
+        fill[far] = float(gray[~mask].mean()) if (~mask).any() else 0.0
+    out = gray.copy()
+    out[mask] = np.clip(fill[mask] + 0.5, 0, 255).astype(np.uint8)
+    return out
 
 
 def prepare_gray(frame: np.ndarray, cfg: AnalysisConfig) -> tuple[np.ndarray, float]:
@@ -113,7 +206,8 @@ class MotionAnalyzer:
         self._rng = np.random.default_rng(self.cfg.fit.seed)
 
     def prepare(self, frame: np.ndarray) -> np.ndarray:
-        """The analysis frame of a full-size ``frame`` (stateless: may run in another thread)."""
+        """The analysis frame of a full-size ``frame`` (may run in another thread: its only
+        state is the running light level that decides the low-light treatment)."""
         return self._pre(frame)
 
     def analyze(self, frame: np.ndarray | None, index: int, time_s: float | None = None, *,

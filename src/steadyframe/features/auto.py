@@ -8,22 +8,27 @@ the operating environment"; this channel does so per frame:
   eigenvalue clears an absolute floor, so sensor noise on a dark frame does not
   count as texture), light (mean luma), contrast (1st-99th percentile spread)
   and sharpness (variance of the Laplacian).
-* **A ladder per scene** (:func:`ladder`): textured scenes try KLT (fast,
-  sub-pixel), then the rotation- and scale-invariant descriptors (SIFT, ORB,
-  AKAZE, SuperPoint when its runtime is installed), then direct alignment;
-  textureless or very dark scenes try direct alignment first.
+* **A ladder** (:func:`ladder`): KLT first (fast, sub-pixel, and it tracks
+  what few corners a poor scene has), then direct alignment, then the
+  rotation- and scale-invariant descriptors (SIFT, ORB, AKAZE, SuperPoint when
+  its runtime is installed).  The scene sets how far direct alignment is
+  trusted (:func:`direct_trust`): an ECC correlation of 0.75 in textureless or
+  dark scenes, 0.9 in textured ones, where descriptors are the better judges.
 * **A check of every answer**: the chosen channel's correspondences must hold
-  a consensus (a similarity fitted by RANSAC keeps at least
+  a consensus (:func:`consensus`: a similarity fitted by RANSAC keeps at least
   :data:`MIN_CONSENSUS` pairs and :data:`MIN_CONSENSUS_RATIO` of them; for
   direct alignment, the ECC correlation).  When they do not, the next rung is
   tried on the same pair of frames.
 * **Fit feedback**: :class:`~steadyframe.analysis.MotionAnalyzer` calls
-  :meth:`AutoChannel.feedback` with each frame's report; a failed or weakly
-  supported fit counts against the channel that produced it.
-* **Hysteresis**: a channel that had to be reached down the ladder stays in
-  use for :data:`HOLD_FRAMES` frames; a change of scene class takes effect
-  only after it has lasted :data:`SCENE_FRAMES` frames; so the choice does not
-  flap between channels on alternate frames.
+  :meth:`AutoChannel.feedback` with each frame's report; a failed fit counts
+  against the channel that produced it.
+* **Hysteresis**: the preferred channel is retried on every frame until it
+  has failed :data:`FAILS_TO_HOLD` frames in a row; then the channel that
+  replaced it is kept for :data:`HOLD_FRAMES` frames (unless its own fits
+  fail); a change of scene class takes effect only after it has lasted
+  :data:`SCENE_FRAMES` frames.  A one-frame failure (a jolt, a flash) costs
+  one frame on another channel, and a scene where the preferred channel keeps
+  failing does not pay for it on every frame.
 
 :attr:`AutoChannel.last_used` names the channel whose correspondences the last
 :meth:`~AutoChannel.step` returned (recorded in every frame's report).
@@ -41,7 +46,7 @@ from ..config import ChannelConfig
 from ..types import Correspondences, FitStatus, OptionError
 from ._base import CHANNELS, as_gray
 
-__all__ = ["AutoChannel", "SceneMeasure", "measure_scene", "ladder", "FEATURE_CHANNELS"]
+__all__ = ["AutoChannel", "SceneMeasure", "measure_scene", "ladder", "direct_trust", "consensus", "FEATURE_CHANNELS"]
 
 log = logging.getLogger(__name__)
 
@@ -56,10 +61,18 @@ DARK_CONTRAST = 40.0
 CORNER_FLOOR = 40.0
 #: Consensus a channel's correspondences must reach to be used.
 MIN_CONSENSUS = 12
-MIN_CONSENSUS_RATIO = 0.4
-#: Frames a channel reached down the ladder is kept.
+MIN_CONSENSUS_RATIO = 0.25
+#: Consecutive frames on which the preferred channel must fail (its pairs
+#: fail the check, or the analyzer's fit fails) before the channel that
+#: replaced it is kept for :data:`HOLD_FRAMES` frames without retrying it.
+FAILS_TO_HOLD = 3
 HOLD_FRAMES = 15
-#: Frames a new scene class must last before the ladder changes.
+#: ECC correlation at which direct alignment is trusted: in a textured scene
+#: the descriptor channels are the better judges of a poor alignment, so the
+#: bar is higher there.
+DIRECT_TRUST = 0.75
+DIRECT_TRUST_TEXTURED = 0.9
+#: Frames a new scene class must last before its thresholds apply.
 SCENE_FRAMES = 5
 #: Analysed side of the reduced copy the scene is measured on.
 MEASURE_SIDE = 240
@@ -104,26 +117,35 @@ def measure_scene(gray: np.ndarray) -> SceneMeasure:
 
 
 def ladder(kind: str, available) -> list[str]:
-    """Channels to try, in order, for a scene of ``kind`` (only the ``available`` ones)."""
+    """Channels to try, in order, for a scene of ``kind`` (only the ``available`` ones).
+
+    KLT first (it tracks what few corners a poor scene has, and is checked),
+    then direct alignment (trusted in a textured scene only at a correlation of
+    :data:`DIRECT_TRUST_TEXTURED`, see :func:`direct_trust`), then the
+    descriptor channels.
+    """
     feats = [c for c in FEATURE_CHANNELS if c in available]
-    if kind == "textured":
-        order = feats + ["direct"]
-    else:
-        # KLT still finds the few corners there are; descriptors rarely do
-        order = ["direct"] + feats
+    order = feats[:1] + ["direct"] + feats[1:]
     return [c for c in order if c in available]
 
 
-def _consensus(c: Correspondences) -> bool:
+def direct_trust(kind: str) -> float:
+    """ECC correlation direct alignment must reach to be used in a scene of ``kind``."""
+    return DIRECT_TRUST_TEXTURED if kind == "textured" else DIRECT_TRUST
+
+
+def consensus(c: Correspondences) -> int:
+    """Pairs of ``c`` consistent with one similarity (RANSAC, 2 px), or 0 when fewer than
+    :data:`MIN_CONSENSUS` or than :data:`MIN_CONSENSUS_RATIO` of the pairs."""
     n = len(c)
     if n < MIN_CONSENSUS:
-        return False
+        return 0
     _, inl = cv2.estimateAffinePartial2D(c.src, c.dst, method=cv2.RANSAC, ransacReprojThreshold=2.0,
                                          maxIters=200, confidence=0.99)
     if inl is None:
-        return False
+        return 0
     k = int(inl.sum())
-    return k >= MIN_CONSENSUS and k >= MIN_CONSENSUS_RATIO * n
+    return k if (k >= MIN_CONSENSUS and k >= MIN_CONSENSUS_RATIO * n) else 0
 
 
 @CHANNELS.register("auto")
@@ -177,7 +199,8 @@ class AutoChannel:
         self._kind = ""
         self._kind_new = ""
         self._kind_count = 0
-        self._strikes: dict[str, int] = {}
+        self._fails = 0
+        self._pref = ""
         self.scene: SceneMeasure | None = None
 
     def _scene_kind(self, m: SceneMeasure) -> str:
@@ -205,58 +228,71 @@ class AutoChannel:
         self._fed[name] = self._frame
         return c
 
-    def _good(self, name: str, c: Correspondences) -> bool:
+    def _quality(self, name: str, c: Correspondences, kind: str) -> tuple[bool, int]:
+        """(usable, consensus size) of a channel's answer."""
         if name == "direct":
-            return len(c) > 0
-        return _consensus(c)
+            ch = self._channels.get("direct")
+            cc = getattr(ch, "last_correlation", float("nan"))
+            return (len(c) > 0 and cc >= direct_trust(kind)), 0
+        k = consensus(c)
+        return k > 0, k
 
     def step(self, gray: np.ndarray) -> Correspondences:
         g = as_gray(gray)
         self.scene = measure_scene(g)
         kind = self._scene_kind(self.scene)
         order = ladder(kind, self.available())
-        if self._hold > 0 and self.current in order:
+        self._pref = pref = order[0] if order else ""
+        if self._hold > 0 and self.current in order and self.current != pref:
             order.remove(self.current)
             order.insert(0, self.current)
             self._hold -= 1
-        # a channel that just failed the analyzer's fit goes to the back
-        order.sort(key=lambda n: self._strikes.get(n, 0) > 0)
-        first = order[0] if order else ""
-        result = Correspondences.empty(0)
-        used = first
+        chosen = (order[0] if order else "", Correspondences.empty(0))
         if self._prev is None or self._prev.shape != g.shape:
-            if first:
-                result = self._run(first, g) or Correspondences.empty(0)
+            if order:
+                chosen = (order[0], self._run(order[0], g) or Correspondences.empty(0))
         else:
-            for k, name in enumerate(order):
+            best, best_k = None, -1
+            for name in order:
                 c = self._run(name, g)
                 if c is None:
                     continue
-                if self._good(name, c) or k == len(order) - 1:
-                    result, used = c, name
-                    if k > 0:
-                        self._hold = HOLD_FRAMES
+                ok, k = self._quality(name, c, kind)
+                if ok:
+                    chosen = (name, c)
                     break
-                if len(c) > len(result):
-                    result, used = c, name
-        for n in list(self._strikes):
-            self._strikes[n] = max(0, self._strikes[n] - 1)
+                # nothing usable: hand the analyzer the most consistent feature
+                # pairs (it will fail them, or fall back); never an untrusted
+                # direct guess
+                if name != "direct" and (k, len(c)) > (best_k, len(best[1]) if best else -1):
+                    best, best_k = (name, c), k
+            else:
+                if best is not None:
+                    chosen = best
+            if order and order[0] == pref:
+                self._count(chosen[0] == pref)
+        used, result = chosen
         self.current = self.last_used = used
         self._prev = g.copy()
         self._frame += 1
         return result
 
+    def _count(self, pref_ok: bool) -> None:
+        """Consecutive failures of the preferred channel; enough of them hold the next one."""
+        self._fails = 0 if pref_ok else self._fails + 1
+        if self._fails >= FAILS_TO_HOLD:
+            self._hold, self._fails = HOLD_FRAMES, 0
+
     def feedback(self, report) -> None:
         """Take the analyzer's verdict on the last step (a :class:`~steadyframe.types.FrameReport`):
-        a failed fit, or one supported by under half of the matches, counts against
-        the channel that produced the correspondences."""
-        if report.status == FitStatus.FIRST or not self.last_used:
+        a failed fit counts as a failure of the channel that produced the pairs (the
+        preferred channel moves towards being replaced; a held replacement is dropped)."""
+        if report.status == FitStatus.FIRST or not self.last_used or report.status == FitStatus.OK:
             return
-        weak = report.status != FitStatus.OK or (report.n_matches and report.n_inliers < 0.5 * report.n_matches)
-        if weak:
-            self._strikes[self.last_used] = 3
-            if self.current == self.last_used:
-                self._hold = 0
+        if self.last_used == self._pref:
+            self._count(False)
+        else:
+            self._hold = 0
 
     def pair(self, gray_a: np.ndarray, gray_b: np.ndarray) -> Correspondences:
         self.reset()

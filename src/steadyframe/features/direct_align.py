@@ -14,7 +14,7 @@ a dark frame) the motion is found from the intensities themselves:
 3. the translation of each candidate comes from phase correlation of the
    de-rotated frame, and ECC (``cv2.findTransformECC``, Euclidean; affine when
    the spectrum shows a zoom) refines it coarse to fine; the candidate with the
-   highest correlation wins.
+   highest correlation wins (a turn over 20 degrees must win by a margin).
 
 The channel returns a grid of virtual correspondences mapped by the found
 motion, so the analyzer's robust fit and motion model apply unchanged;
@@ -36,8 +36,15 @@ from ._base import CHANNELS, as_gray
 
 __all__ = ["DirectChannel", "DirectEstimate", "align_frames", "grid_correspondences", "MIN_CORRELATION"]
 
-#: Final ECC correlation (of the high-passed frames) below this is a failure.
-MIN_CORRELATION = 0.5
+#: Final ECC correlation (of the high-passed frames) below this is a failure
+#: (clean low-texture pairs align at 0.9 and more; dark, noisy pairs that
+#: align at 0.5-0.75 are off by pixels).
+MIN_CORRELATION = 0.75
+#: A candidate turned by more than :data:`SMALL_TURN` degrees must beat the
+#: unturned one's coarse correlation by this much: between video frames a small
+#: turn is far likelier, and noise can favour a spurious large one.
+TURN_MARGIN = 0.15
+SMALL_TURN = 20.0
 #: High-passed frames whose standard deviation is below this (grey levels) are
 #: uniform.  The floor is low on purpose: a bare wall's compression grain and
 #: specks (0.15 grey levels) align well, and noise alone fails the correlation
@@ -166,7 +173,7 @@ def align_frames(prev_gray: np.ndarray, gray: np.ndarray, *, highpass: float = H
     s = scale if zoom else 1.0
     motion = cv2.MOTION_AFFINE if zoom else cv2.MOTION_EUCLIDEAN
     win = cv2.createHanningWindow(size_c, cv2.CV_32F)
-    best, best_cc = None, -1.0
+    best, best_cc, best_score = None, -1.0, -math.inf
     for th in dict.fromkeys((_wrap(theta), _wrap(theta + 180.0), 0.0)):
         # OpenCV's Euclidean ECC keeps its angle within +-90 degrees: a larger
         # turn is solved as an exact half turn of the previous frame plus the rest
@@ -180,8 +187,9 @@ def align_frames(prev_gray: np.ndarray, gray: np.ndarray, *, highpass: float = H
         M0[0, 2] += dx
         M0[1, 2] += dy
         M, cc = _ecc(src, cb, M0, motion if th != 0.0 else cv2.MOTION_EUCLIDEAN, 60, gauss=3)
-        if M is not None and cc > best_cc:
-            best, best_cc = (M, flip), cc
+        score = cc - (TURN_MARGIN if abs(th) > SMALL_TURN else 0.0)
+        if M is not None and score > best_score:
+            best, best_cc, best_score = (M, flip), cc, score
     if best is None:
         return DirectEstimate(None, reason="ECC did not converge")
     (M, flip), cc = best, best_cc

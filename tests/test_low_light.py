@@ -1,0 +1,106 @@
+"""Low-light analysis frames: the light level picks the treatment, lamps are masked, jitter is removed."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from steadyframe.analysis import MotionAnalyzer, _Preprocessor, mask_light_sources
+from steadyframe.bench import lowlight as L
+from steadyframe.bench.photos import load_photo
+from steadyframe.config import AnalysisConfig, build_config
+
+W, H = 320, 240
+
+
+@pytest.fixture(scope="module")
+def scene():
+    g = cv2.cvtColor(cv2.resize(load_photo("brick"), (W, H), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY)
+    return g
+
+
+def _dark(g, gain=0.12):
+    return np.clip(g.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+
+
+def _with_lamp(g, centre, r=10):
+    # a lamp with corners (a tube behind a square shade) and its glare
+    out = g.astype(np.float32)
+    yy, xx = np.mgrid[0:g.shape[0], 0:g.shape[1]]
+    d2 = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2
+    out += 120.0 * np.exp(-d2 / (2 * (1.6 * r) ** 2))
+    out[(abs(yy - centre[1]) <= r // 2) & (abs(xx - centre[0]) <= r)] = 255
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+def _corners(g):
+    c = cv2.goodFeaturesToTrack(g, 500, 0.01, 4)
+    return np.zeros((0, 2)) if c is None else c.reshape(-1, 2)
+
+
+def test_light_sources_are_masked_and_the_rest_kept(scene):
+    dark = _dark(scene)
+    lit = _with_lamp(dark, (160, 120))
+    # within 8 px of the lamp's rim
+    near = lambda pts: (np.abs(pts[:, 0] - 160) < 10 + 8) & (np.abs(pts[:, 1] - 120) < 5 + 8)
+    assert near(_corners(lit)).any()          # the lamp's rim gives corners
+    masked = mask_light_sources(lit)
+    assert not near(_corners(masked)).any()
+    far = np.hypot(*np.mgrid[0:H, 0:W][::-1] - np.array([160, 120])[:, None, None]) > 60
+    assert np.array_equal(masked[far], lit[far])                # nothing else changes
+    assert masked.max() < 200
+    bright_sky = np.full((H, W), 250, np.uint8)
+    assert mask_light_sources(bright_sky) is bright_sky         # a large bright area is scene
+
+
+def test_dark_clip_gets_clahe_and_denoise_bright_one_does_not(scene):
+    cfg = AnalysisConfig(scale=1.0)
+    pre = _Preprocessor(cfg, W, H)
+    out = pre(_dark(scene))
+    assert pre.low_light
+    clahe = cv2.createCLAHE(clipLimit=2.5, tileGridSize=(8, 8))
+    assert np.array_equal(out, clahe.apply(cv2.GaussianBlur(_dark(scene), (5, 5), 0)))
+    assert float(out.std()) > 2 * float(_dark(scene).std())     # contrast restored
+    bright = _Preprocessor(cfg, W, H)
+    assert np.array_equal(bright(scene), cv2.GaussianBlur(scene, (3, 3), 0))
+    assert not bright.low_light
+
+
+def test_light_decision_has_hysteresis(scene):
+    from steadyframe.analysis import DARK_ENTER, DARK_LEAVE
+
+    shifted = lambda d: np.clip(scene.astype(np.int16) + d, 0, 255).astype(np.uint8)
+    a = shifted(int(DARK_ENTER - 5 - scene.mean()))     # darker than the entry bound
+    b = shifted(int(DARK_LEAVE + 5 - scene.mean()))     # brighter than the exit bound
+    assert a.mean() < DARK_ENTER and b.mean() > DARK_LEAVE   # a per-frame rule would flip every frame
+    for first in (a, b):
+        pre = _Preprocessor(AnalysisConfig(scale=1.0), W, H)
+        states = []
+        for i in range(40):
+            pre(first if i % 2 == 0 else (b if first is a else a))
+            states.append(pre.low_light)
+        assert states[0] == (first is a)
+        assert len(set(states)) == 1                     # the treatment never flickers
+
+
+def test_low_light_setting_on_and_off(scene):
+    base = dict(scale=1.0, target_width=400, denoise="gaussian", clahe=False, clahe_clip=3.0)
+    off = _Preprocessor(SimpleNamespace(low_light="off", **base), W, H)
+    assert np.array_equal(off(_dark(scene)), cv2.GaussianBlur(_dark(scene), (3, 3), 0))
+    on = _Preprocessor(SimpleNamespace(low_light="on", **base), W, H)
+    on(scene)
+    assert on.low_light
+
+
+def test_default_removes_most_jitter_on_a_dark_clip_with_a_moving_lamp():
+    clip = L.lamp_clip((320, 180), 60, 0)
+    frames = list(L.lamp_frames(clip))
+    an = MotionAnalyzer(build_config(), 320, 180)
+    an.prepare(frames[0])
+    assert an._pre.low_light
+    r = L.run_lowlight(None, size=(320, 180), n_frames=60)
+    assert r["exact_removed"] >= 0.5
+    assert r["exact_out"] < 0.5 * r["exact_in"]
