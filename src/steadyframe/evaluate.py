@@ -95,7 +95,6 @@ import time
 from collections import Counter
 from typing import Any, Callable, Iterator
 
-import cv2
 import numpy as np
 
 from .types import FitStatus, InputError, OptionError
