@@ -115,8 +115,12 @@ BUNDLED_MAX_SIDE = 640
 #: Fewest pixels, as a fraction of the frame, that a registration must overlap.
 MIN_OVERLAP = 0.1
 #: Consecutive frames whose content moved less than this (phase correlation, px)
-#: were already registered: an attempt on them is correct whatever the fit said.
+#: were already registered ...
 ALREADY_PX = 0.25
+#: ... and an attempt on them whose motion moves the frame by at most this (mean
+#: lattice displacement, px) left them as they were: correct, whether the motion
+#: came from a fit or a fallback.  A motion moving them farther is judged by RMSCD.
+LEFT_ALONE_PX = 0.5
 #: Texture-free: mean Laplacian variance below this and mean edge density below 0.001.
 TEXTURE_SHARPNESS = 2.0
 TEXTURE_EDGES = 1e-3
@@ -131,8 +135,9 @@ REGISTRATION_CRITERION = (
     "predicted or identity) and the picture of frame i and the warped picture of frame i+1 "
     f"(border fill excluded, eroded by 2 px) overlap on at least {MIN_OVERLAP:.0%} of the frame; "
     "it is correct when the frames were already registered (their content moved less than "
-    f"{ALREADY_PX:g} px by phase correlation: leaving them as they are is the right registration), "
-    "or when it succeeded and RMSCD(frame i, warped frame i+1) over that overlap <= RMSCD(frame i, "
+    f"{ALREADY_PX:g} px by phase correlation) and the motion, fitted or fallen back on, left them "
+    f"so (it moves the frame by at most {LEFT_ALONE_PX:g} px): leaving aligned frames as they are "
+    "is the right registration; otherwise when it succeeded and RMSCD(frame i, warped frame i+1) over that overlap <= RMSCD(frame i, "
     "unwarped frame i+1) over the picture of both frames (registering did not make the alignment "
     "worse than doing nothing)")
 
@@ -303,10 +308,13 @@ class _Clip:
             self.unreg.append(u)
             self.rmscd.append(r if estimated else math.nan)
             self.reg_ok.append(estimated and math.isfinite(r))
-            # frames aligned before any warp (a steady camera): leaving them be is the
-            # correct registration, whatever the fit said
+            # frames aligned before any warp (a steady camera), left (nearly) as they
+            # are by the motion the stabilizer would apply: a correct registration,
+            # whether that motion came from a fit or from a fallback
+            moved = float(M.motion_displacements(motion[None], img.shape)[0]) \
+                if np.all(np.isfinite(motion)) else math.inf
             self.already.append(shift is not None and math.hypot(*shift) <= ALREADY_PX
-                                and math.isfinite(u))
+                                and moved <= LEFT_ALONE_PX and math.isfinite(u))
         self.prev, self.prev_valid, self.prev_region = img, valid, region
         self.n += 1
 
