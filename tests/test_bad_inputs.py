@@ -451,9 +451,11 @@ import os, signal, sys
 from steadyframe.io import _writer
 sig = getattr(signal, sys.argv[1])
 encode = _writer.VideoSink._encode
+killed = []
 def stop_at_frame_3(self, frame, pts):
     encode(self, frame, pts)
-    if self.frames_written == 3:
+    if self.frames_written == 3 and not killed:  # once, though the panels video counts frames too
+        killed.append(1)
         os.kill(os.getpid(), sig)
 _writer.VideoSink._encode = stop_at_frame_3
 from steadyframe.cli import main
@@ -475,6 +477,30 @@ def test_signal_during_render_leaves_nothing_behind(corpus, tmp_path, sig):
     assert len(lines) == 1 and lines[0].startswith("steadyframe: error: interrupted"), p.stderr
     assert (out / "o.mp4").read_bytes() == PRECIOUS
     assert sorted(x.name for x in out.iterdir()) == ["o.mp4"]  # no hidden .part file
+
+
+_SECOND_SIGNAL_IN_CLEANUP = _KILL_AT_FRAME.replace("from steadyframe.cli import main", """
+close_audio = _writer.VideoSink._close_audio
+sent = []
+def close_audio_after_another_signal(self):
+    # pressed twice: the second arrives in the middle of abort(), before its unlink
+    if not sent:
+        sent.append(1)
+        os.kill(os.getpid(), sig)
+    close_audio(self)
+_writer.VideoSink._close_audio = close_audio_after_another_signal
+from steadyframe.cli import main""")
+
+
+def test_a_second_signal_does_not_cut_the_clean_up_short(corpus, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    p = subprocess.run([sys.executable, "-c", _SECOND_SIGNAL_IN_CLEANUP, "SIGTERM", "stabilize", str(corpus["good"]),
+                        str(out / "o.mp4"), "--panels", str(out / "p.mp4")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 128 + signal.SIGTERM, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert list(out.iterdir()) == []
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP here")

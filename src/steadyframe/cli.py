@@ -212,13 +212,21 @@ _STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP"
 @contextlib.contextmanager
 def _stop_signals_interrupt():
     """While inside, SIGINT/SIGTERM/SIGHUP raise :class:`_Signalled` in the main
-    thread (outside it, or where signals cannot be set, nothing changes)."""
+    thread (outside it, or where signals cannot be set, nothing changes).
+    Signals ignored at start (``nohup``, background jobs) stay ignored."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
+    seen = []
+
     def handler(signum, frame):
-        raise _Signalled(signum)
+        # a second signal while the first unwinds (Ctrl-C pressed twice) would
+        # cut the clean-up short and leave temporary files: it is ignored; a
+        # third stops at once
+        seen.append(signum)
+        if len(seen) != 2:
+            raise _Signalled(signum)
 
     old = {}
     for sig in _STOP_SIGNALS:
