@@ -271,10 +271,11 @@ class _Clip:
     def push(self, img: np.ndarray, region: np.ndarray) -> None:
         """Measure the next frame over ``region`` (picture of every stream, eroded)."""
         from . import metrics as M
+        from .metrics._common import luma_u8
 
         valid = self.valid
         self.border.append(1.0 - float(valid.mean()))
-        gray = M._common.luma_u8(img)
+        gray = luma_u8(img)
         failed_before = self.motion_meter.failed
         shift = self.motion_meter.push(gray, valid)
         if self.motion_meter.failed > failed_before:
