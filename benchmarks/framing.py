@@ -43,8 +43,8 @@ Measured on every output, frame ``i`` against input frame ``i``:
   then input -> output: steadyframe's own corrections, or vid.stab's fitted
   similarities, see zoom below), output px.  ``--image-jitter`` adds
   ``steadyframe.bench.residual_jitter_files`` (each output frame registered
-  to its ideal frame by ECC), which is slow and, on outputs zoomed by 1.2 or
-  more, locks onto wrong alignments;
+  to its ideal frame by ECC), which is slow and, on zoomed outputs, can lock
+  onto wrong alignments;
 * roughness: ``steadyframe.metrics.OutputMotion`` on the output's luma (phase
   correlation at low resolution, flat borders trimmed), RMS second difference
   of the frame-centre track, output px/frame^2;
@@ -52,10 +52,10 @@ Measured on every output, frame ``i`` against input frame ``i``:
   input frame lands on, whatever fills them (black, a replicated edge,
   pixels of other frames), and the mean and max share of the picture they
   take: exact from steadyframe's own corrections; for vid.stab from a
-  similarity fit of each output frame to its input frame (SIFT for the first
-  frame, then Lucas-Kanade tracking from the previous fit, RANSAC
-  ``cv2.estimateAffinePartial2D``).  A frame counts when more than half a
-  pixel row along its longer side is border;
+  similarity fit of each output frame to its input frame (Lucas-Kanade
+  tracking from the previous fit, SIFT matching when that fails, RANSAC
+  ``cv2.estimateAffinePartial2D``).  A frame counts when more than one pixel
+  row's worth (in area) along its longer side is border;
 * black fill detected, a cross-check: ``steadyframe.metrics.BorderTracker``
   on the decoded output (dark, flat, edge-connected, border-shaped fill with
   a stable level; frames shrunk to at most 960 px first), the share of frames
@@ -107,9 +107,10 @@ FIT_SIDE = 640
 DETECT_SIDE = 960
 #: Fewest RANSAC inliers of a similarity fit.
 MIN_INLIERS = 20
-#: A frame counts as uncovered when more than this many pixel rows along its longer side
-#: (in area) map outside the input: a sub-pixel sliver at the edge is round-off, not a border.
-UNCOVERED_ROWS = 0.5
+#: A frame counts as bordered when more than this many pixel rows along its longer side
+#: (in area) map outside the input: thinner slivers are round-off of a correction that just touches
+#: the frame edge, or the error of a fit (about 0.1 px on textured footage, more on blank walls).
+UNCOVERED_ROWS = 1.0
 
 CUT_DIR = C.WORK_DIR / "framing"
 
@@ -296,12 +297,13 @@ def _shrink(img, f: float, interp):
 class SimilarityFit:
     """The similarity mapping each input frame onto its output frame, for outputs whose corrections are unknown.
 
-    Frames are shrunk to at most :data:`FIT_SIDE` px on the longer side.  The
-    first frame, and any frame after a failed fit, is matched with SIFT (Lowe
-    ratio 0.75); later frames start from the previous fit: the input is warped
-    by it, corners of the warped input (inside the output's picture) are
-    tracked into the output by pyramidal Lucas-Kanade with a forward-backward
-    check, and the residual similarity is composed with the previous one.
+    Frames are shrunk to at most :data:`FIT_SIDE` px on the longer side.  Each
+    frame starts from the previous fit (the identity for the first frame and
+    after a failed fit): the input is warped by it, corners of the warped
+    input (inside the output's picture) are tracked into the output by
+    pyramidal Lucas-Kanade with a forward-backward check, and the residual
+    similarity is composed with the starting one.  When that fails the frames
+    are matched with SIFT (Lowe ratio 0.75).
     Fits are ``cv2.estimateAffinePartial2D`` with RANSAC (1.5 px at the shrunk
     size) and its Levenberg-Marquardt refinement, and need
     :data:`MIN_INLIERS` inliers.  Call :meth:`fit` in frame order.
@@ -328,7 +330,7 @@ class SimilarityFit:
         else:
             mask = _shrink(out_valid.astype(np.uint8) * 255, f, cv2.INTER_NEAREST)
             mask = cv2.erode(mask, np.ones((9, 9), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=255)
-        M = self._track(a, b, mask) if self._prev is not None else None
+        M = self._track(a, b, mask, np.eye(3) if self._prev is None else self._prev)
         if M is None:
             M = self._match(a, b, mask)
         self._prev = M
@@ -363,11 +365,10 @@ class SimilarityFit:
         pb = np.float32([kb[m.trainIdx].pt for m in good]).reshape(-1, 2)
         return self._similarity(pa, pb)
 
-    def _track(self, a, b, mask):
+    def _track(self, a, b, mask, prev):
         import cv2
         import numpy as np
 
-        prev = self._prev
         size = (b.shape[1], b.shape[0])
         warped = cv2.warpAffine(a, prev[:2], size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         cover = cv2.warpAffine(np.full(a.shape, 255, np.uint8), prev[:2], size, flags=cv2.INTER_NEAREST,
@@ -530,11 +531,19 @@ HEADERS = ["clip", "stabilizer", "residual jitter px", "image-registered jitter 
            "max zoom", "zoom, border from", "sharpness out/in", "fps"]
 
 
+def _source(r: dict) -> str | None:
+    """``run``, ``fit`` or ``fit (k/N frames)`` when some frames could not be fitted."""
+    m = r.get("measure") or {}
+    if r.get("source") == "fit" and m.get("fit_failed"):
+        return f"fit ({m['frames'] - m['fit_failed']}/{m['frames']} frames)"
+    return r.get("source")
+
+
 def _row(clip: str, label: str, r: dict) -> list:
     m = r.get("measure") or {}
     return [clip, label, r.get("jitter_px"), m.get("image_jitter_px"), m.get("roughness_px"),
             _pct(r.get("uncovered_frames")), _pct(r.get("uncovered_mean")), _pct(r.get("uncovered_max")),
-            _pct(m.get("border_frames")), r.get("zoom_mean"), r.get("zoom_max"), r.get("source"),
+            _pct(m.get("border_frames")), r.get("zoom_mean"), r.get("zoom_max"), _source(r),
             m.get("sharpness_ratio"), r.get("fps")]
 
 
@@ -586,6 +595,13 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
                 else [c["name"], label, "failed: " + c["runs"][label].get("error", "?")] + [None] * 12
                 for c in cs for label in labels if label in c["runs"]]
         out.append(C.table(cut(HEADERS), [cut(r) for r in rows], digits=3))
+        for c in cs:
+            for label, r in c["runs"].items():
+                m = r.get("measure") or {}
+                if m.get("frames", 0) > 1 and m.get("failed_pairs", 0) > 0.1 * (m["frames"] - 1):
+                    out.append(f"\n{c['name']} / {label}: {m['failed_pairs']} of {m['frames'] - 1} frame pairs "
+                               "could not be registered on the output (too little texture); they count as no "
+                               "motion, so its roughness is a lower bound.")
         out.append(f"\n#### Summary over the {group} clips\n")
         sh = ["stabilizer", "clips", "mean residual jitter px", "mean roughness px/f²", "clips with border frames",
               "mean border frames %", "mean border %", "black fill detected in frames %", "mean zoom", "max zoom",
@@ -636,6 +652,8 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
 def _synth_list(text: str | None, quick: bool) -> list[tuple[str, str, str]]:
     if not text:
         return QUICK_SYNTH if quick else SYNTH
+    if text.strip() == "none":
+        return []
     out = []
     for item in (s.strip() for s in text.split(",") if s.strip()):
         parts = item.split("-")
@@ -661,7 +679,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-frames", type=int, default=200,
                     help="real clips are cut to their first N frames (default 200)")
     ap.add_argument("--synthetic", default=None, metavar="J-P[-I],...",
-                    help="synthetic clips as jitter-path[-intensity] (default: "
+                    help="synthetic clips as jitter-path[-intensity], or 'none' (default: "
                          + ", ".join("-".join(s) for s in SYNTH) + ")")
     ap.add_argument("--real", default=None, metavar="NAME,...",
                     help="real clip file names to use (default: every .mp4 of the folder); 'none' for none")
