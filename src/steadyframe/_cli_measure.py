@@ -91,9 +91,10 @@ def _cmd_synth(args) -> int:
 # --------------------------------------------------------------------------- evaluate
 
 def _check_report_dir(d: str) -> Path:
+    """The report folder, checked before any work; created only when the report is written."""
     from .io import ensure_folder
 
-    return ensure_folder(d, "report folder")
+    return ensure_folder(d, "report folder", create=False)
 
 
 def _print_eval(r: dict, report: str | None) -> None:
