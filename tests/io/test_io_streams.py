@@ -164,3 +164,46 @@ def test_only_files_and_folders_are_rereadable(tmp_path):
         assert not src.rereadable and not src.is_live  # a second pass would need a new connection
         list(src)
     t.join(10)
+
+
+@pytest.mark.parametrize("audio_codec,out_name,how", [("aac", "o.mp4", "copy"), ("pcm_s16le", "o.mp4", "aac"),
+                                                      ("pcm_s16le", "o.mkv", "copy")])
+def test_audio_of_a_pipe_comes_from_the_one_reading(tmp_path, audio_codec, out_name, how):
+    from _iosynth import audio_duration
+
+    from steadyframe.io import VideoSink
+
+    clip = make_clip(tmp_path / "a.mkv", pattern_frames(30, 64, 48), audio_seconds=1.0, audio_codec=audio_codec)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    t = _feed_fifo(fifo, clip.read_bytes())
+    out = tmp_path / out_name
+    with open_source(fifo) as src:
+        assert src.has_audio and src.audio_feed() is not None
+        with VideoSink(out, width=src.width, height=src.height, fps=src.fps, time_base=src.time_base,
+                       audio_from=src) as sink:
+            for f in src:
+                sink.write(f.image, f.pts)
+    t.join(10)
+    assert sink.audio == how
+    assert audio_duration(out) == pytest.approx(audio_duration(clip), abs=0.05)
+
+
+def test_a_path_to_a_pipe_is_not_opened_again_for_its_audio(tmp_path, caplog):
+    from steadyframe.io import VideoSink
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)  # no writer: opening it would wait for ever
+    made = []
+
+    def make():
+        with VideoSink(tmp_path / "o.mp4", width=64, height=48, fps=30, audio_from=fifo) as sink:
+            sink.write(pattern_frames(1, 64, 48)[0])
+        made.append(sink.audio)
+
+    t = threading.Thread(target=make, daemon=True)
+    t.start()
+    t.join(20)
+    assert not t.is_alive(), "the sink waits on the pipe"
+    assert made == [None]
+    assert "read only once" in caplog.text

@@ -96,6 +96,14 @@ class VideoSource:
         self.decode_errors = []
         return self._backend.frames(self.start, self.decode_errors, planes)
 
+    def audio_feed(self):
+        """The audio of a source that is read only once (pipe, device, URL), as
+        an ``AudioFeed`` filled while the video is read, for
+        ``VideoSink(audio_from=source)``; None when the source has no audio,
+        or can be re-read (a file: the sink opens it again)."""
+        feed = getattr(self._backend, "audio_feed", None)
+        return feed() if feed is not None else None
+
     def close(self) -> None:
         """Release the file or device (idempotent)."""
         if not self._closed:

@@ -13,6 +13,7 @@ import os
 import re
 import stat
 import time
+from collections import deque
 from fractions import Fraction
 from pathlib import Path
 from typing import Iterator
@@ -81,6 +82,29 @@ def _quiet_opencv():
         log.setLogLevel(old)
 
 
+# Audio packets a source read only once keeps for a sink (about 90 s of AAC).
+_AUDIO_BUFFER_PACKETS = 4096
+
+
+class AudioFeed:
+    """Audio packets of a source that is read only once, handed to a sink as
+    the video is demuxed (the source is not opened a second time).
+
+    ``stream`` is the input audio stream (codec parameters, time base);
+    :meth:`pop` returns the next packet demuxed so far, or None.
+    """
+
+    def __init__(self, stream, buffer: deque):
+        self.stream = stream
+        self._buf = buffer
+
+    def pop(self):
+        try:
+            return self._buf.popleft()
+        except IndexError:
+            return None
+
+
 # --------------------------------------------------------------------------- files
 
 
@@ -92,6 +116,15 @@ class PyAVFileSource:
         self._live = live
         self._open_options = open_options or {}
         self._container, self._stream = self._open()
+        self._audio_stream = None
+        self._audio_buf: deque | None = None
+        if not self._rereadable():
+            # read once: keep the audio packets as they are demuxed, for a sink
+            # that wants them (see audio_feed); bounded, so unread audio is dropped
+            audio = [a for a in self._container.streams.audio]
+            if audio:
+                self._audio_stream = audio[0]
+                self._audio_buf = deque(maxlen=_AUDIO_BUFFER_PACKETS)
         self._errors: list[str] = []
         self._packet_count = 0
         self._gen = self._decode()
@@ -204,7 +237,9 @@ class PyAVFileSource:
         last keyframe (:meth:`_recover_tail`) and the frames found beyond the
         last one yielded come out too.
         """
-        packets = self._container.demux(self._stream)
+        wanted = [self._stream] + ([self._audio_stream] if self._audio_stream is not None else [])
+        packets = self._container.demux(*wanted)
+        video_index = self._stream.index
         bad = 0
         self._yielded = 0
         self._last_pts = None
@@ -221,6 +256,10 @@ class PyAVFileSource:
                     self._note(vf)
                     yield vf
                 break
+            if packet.stream.index != video_index:
+                if packet.size and self._audio_buf is not None:
+                    self._audio_buf.append(packet)
+                continue
             if packet.size:
                 self._packet_count += 1
             try:
@@ -350,6 +389,14 @@ class PyAVFileSource:
             if self.info.duration - got > max(3.0 / self.info.fps, 0.1):
                 errors.append(f"video ends at {got:.2f} s but the container declares "
                               f"{self.info.duration:.2f} s (file truncated or damaged)")
+
+    def audio_feed(self) -> "AudioFeed | None":
+        """The audio of a source read only once, packet by packet as the video
+        is demuxed; None when there is none (or the source can be re-read:
+        open it again for its audio instead)."""
+        if self._audio_stream is None or self._audio_buf is None:
+            return None
+        return AudioFeed(self._audio_stream, self._audio_buf)
 
     def make_live(self) -> None:
         """Treat the opened source as a stream that can be read only once

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import tempfile
 from dataclasses import dataclass
@@ -18,6 +19,8 @@ from ._atomic import new_file_mode
 from ._frame import Frame
 
 __all__ = ["VideoSink", "check_output_path", "write_frames", "CODECS"]
+
+_log = logging.getLogger("steadyframe")
 
 
 @dataclass(frozen=True)
@@ -200,12 +203,16 @@ class VideoSink:
         the JPEG quantiser ``q = clip(1 + crf / 8, 2, 31)``; ignored by ffv1.
     preset : str
         libx264/libx265 speed preset.
-    audio_from : str or os.PathLike, optional
+    audio_from : str, os.PathLike or VideoSource, optional
         File whose first audio stream is put into the output: stream-copied
         when the container accepts the codec, else re-encoded to AAC.  Audio
         outside the written video's time span (first frame time - 0.1 s to the
         last frame's end) is dropped, so a trimmed video gets trimmed audio.
-        Nothing happens if that file has no audio.
+        Nothing happens if that file has no audio.  An opened source that can
+        be read only once (pipe, device, URL) hands over its audio packets as
+        its video is read (``VideoSource.audio_feed``), without being opened
+        again; a path to such a source is not opened again either: its audio
+        is left out (``audio`` stays None) and a warning is logged.
     pix_fmt : str, optional
         Override the encoder pixel format (e.g. "yuv444p" for h264).
 
@@ -231,6 +238,7 @@ class VideoSink:
         self._tmp: str | None = None
         self._container = None
         self._audio_in = None
+        self._audio_feed = None
         self._done = False
         key = _codec_key(codec)
         spec = CODECS[key]
@@ -311,7 +319,19 @@ class VideoSink:
         self._stream = s
 
     def _open_audio(self, audio_from, fmt: str) -> None:
+        if hasattr(audio_from, "audio_feed"):  # an opened VideoSource
+            if getattr(audio_from, "rereadable", False):
+                audio_from = audio_from.path
+            else:
+                self._audio_feed = audio_from.audio_feed()
+                if self._audio_feed is not None:
+                    self._add_audio_stream(self._audio_feed.stream, fmt)
+                return
         src = os.fspath(audio_from)
+        if "://" in src or (os.path.exists(src) and not os.path.isfile(src)):
+            _log.warning("audio of %s left out: it can be read only once (pass the opened source "
+                         "as audio_from to keep it)", src)
+            return
         if not os.path.exists(src):
             raise InputError(f"{src}: no such file (audio source)")
         try:
@@ -323,6 +343,10 @@ class VideoSink:
             self._audio_in = None
             return
         ia = self._audio_in.streams.audio[0]
+        self._add_audio_stream(ia, fmt)
+        self._audio_packets = self._audio_in.demux(ia)
+
+    def _add_audio_stream(self, ia, fmt: str) -> None:
         name = ia.codec_context.name
         allowed = _AUDIO_COPY.get(fmt)
         if name in self._container.supported_codecs and (allowed is None or name in allowed):
@@ -335,7 +359,16 @@ class VideoSink:
             self._audio_out = self._container.add_stream("aac", rate=rate, layout=layout)
             self.audio = "aac"
         self._audio_src = ia
-        self._audio_packets = self._audio_in.demux(ia)
+
+    def _next_audio_packet(self):
+        """The next source audio packet, or None (the end; for a feed: nothing more yet)."""
+        if self._audio_feed is not None:
+            return self._audio_feed.pop()
+        try:
+            return next(self._audio_packets)
+        except (StopIteration, av.FFmpegError):
+            self._audio_packets = iter(())
+            return None
 
     # --------------------------------------------------------------- writing
     def write(self, image: np.ndarray, pts: int | None = None) -> None:
@@ -421,7 +454,7 @@ class VideoSink:
         try:
             for packet in self._stream.encode(frame):
                 self._container.mux(packet)
-            if self._audio_in is not None:
+            if self.audio is not None:
                 self._pump_audio(t)
         except av.FFmpegError as e:
             raise OutputError(f"{self.path}: encoding failed at frame {self.frames_written}: "
@@ -438,10 +471,8 @@ class VideoSink:
             pkt = self._pending_audio
             self._pending_audio = None
             if pkt is None:
-                try:
-                    pkt = next(self._audio_packets)
-                except (StopIteration, av.FFmpegError):
-                    self._audio_packets = iter(())
+                pkt = self._next_audio_packet()
+                if pkt is None:
                     break
             if pkt.dts is None or pkt.pts is None:
                 continue
@@ -487,7 +518,7 @@ class VideoSink:
             try:
                 for packet in self._stream.encode(None):
                     self._container.mux(packet)
-                if self._audio_in is not None:
+                if self.audio is not None:
                     self._pump_audio(None)
                 self._container.close()
             except av.FFmpegError as e:
