@@ -13,7 +13,7 @@ import cv2
 from ._threads import prefetch
 from .analysis import MotionAnalyzer
 from .config import Config, build_config
-from .engine import PathPlan, PathStep, Stabilizer, one_pass_lookahead, plan_clip
+from .engine import PathPlan, PathStep, Stabilizer, check_config, one_pass_lookahead, plan_clip
 from .io import VideoSink, check_output_path, open_source
 from .render import Renderer, make_border
 from .sinks import ThreadedVideo
@@ -71,6 +71,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
               plot: str | os.PathLike | None = None,
               from_transforms: str | os.PathLike | None = None,
               progress: Progress | None = None,
+              measure: bool = False,
               config: Config | None = None,
               **options: Any) -> RunResult:
     """Stabilize the video ``src`` into ``dst``.
@@ -93,6 +94,12 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     progress : callable, optional
         Called as ``progress(stage, done, total)``; stage is ``"analyze"`` or
         ``"render"`` (two passes), or ``"stabilize"`` (one pass).
+    measure : bool
+        Measure the motion left in the output video itself (registering
+        consecutive output frames, about a millisecond a frame) and report
+        it as ``roughness_out_px`` / ``hf_jitter_out_px`` beside the input's;
+        without it the summary has only ``path_roughness_out_px``, what the
+        estimated path says is left.
     config : Config, optional
         Full settings; when given, ``preset`` and ``options`` are ignored.
     **options
@@ -110,6 +117,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
         With a one-line message; an existing ``dst`` is left untouched.
     """
     cfg = config if config is not None else build_config(preset, **options)
+    check_config(cfg)
     progress = progress or _no_progress
     check_output_path(dst, src, codec=cfg.render.codec)
     for p, what in ((transforms, "transforms log"), (panels, "panels video"), (plot, "plot")):
@@ -119,6 +127,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
             raise OutputError(f"{p} is given as two different outputs")
     t0 = time.perf_counter()
     lookahead = None if from_transforms is not None else one_pass_lookahead(cfg)
+    meters = _meters() if measure else None
     with open_source(src) as source:
         size = (source.width, source.height)
         info = {"source": str(src), "width": size[0], "height": size[1], "fps": source.fps,
@@ -126,7 +135,8 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
         meta = dict(total=source.frame_count, fps=source.fps, time_base=source.time_base,
                     audio=source.has_audio and cfg.render.keep_audio)
         if lookahead is not None:
-            reports, plan, n_out = _run_one_pass(source, src, dst, panels, cfg, size, meta, progress, lookahead)
+            reports, plan, n_out = _run_one_pass(source, src, dst, panels, cfg, size, meta, progress, lookahead,
+                                                 meters)
             decode_errors = list(source.decode_errors)
         else:
             if from_transforms is not None:
@@ -145,13 +155,18 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
                 # a decoder that yields more frames on the second pass reuses the last correction
                 pairs = ((fr, plan.correction[min(i, last)])
                          for i, fr in enumerate(prefetch(again.frames(planes=True))))
-                n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress)
+                n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress, meters=meters)
     seconds = time.perf_counter() - t0
     summary = summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
     summary["passes"] = 1 if lookahead is not None else 2
     summary["frames_out"] = n_out
     summary["size"] = f"{size[0]}x{size[1]}"
     summary["output"] = str(dst)
+    if meters is not None:
+        summary["roughness_in_measured_px"] = round(meters[0].roughness, 3)
+        summary["roughness_out_px"] = round(meters[1].roughness, 3)
+        summary["hf_jitter_in_px"] = round(meters[0].hf_jitter, 3)
+        summary["hf_jitter_out_px"] = round(meters[1].hf_jitter, 3)
     if decode_errors:
         summary["decode_errors"] = decode_errors
     outputs = {"video": str(dst)}
@@ -181,7 +196,19 @@ def _analyze(frames, cfg: Config, size, progress: Progress, total: int | None) -
     return reports
 
 
-def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, lookahead: int):
+def _meters():
+    """Measurers of the motion in the input and in the output video (``stabilize(measure=True)``)."""
+    from .metrics import OutputMotion
+
+    return OutputMotion(), OutputMotion()
+
+
+def _luma(picture, is_planes: bool):
+    h = picture.shape[0] * 2 // 3 if is_planes else picture.shape[0]
+    return picture[:h] if is_planes else cv2.cvtColor(picture, cv2.COLOR_BGR2GRAY)
+
+
+def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, lookahead: int, meters=None):
     """Decode once: analyze, follow the path with a bounded lookahead and render in one stream.
 
     Three threads share the work: decoding and analysis-frame preparation, then
@@ -206,13 +233,14 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, l
             steps.append(PathStep(out.index, out.trajectory, out.smoothed, out.correction, out.zoom))
             yield out.payload, out.correction
 
-    n_out = _render(source, dst, panels, corrected(), cfg, size, meta, progress, stage="stabilize")
+    n_out = _render(source, dst, panels, corrected(), cfg, size, meta, progress, stage="stabilize", meters=meters)
     if not reports:
         raise InputError(f"{src} has no video frames")
     return reports, PathPlan.from_steps(steps), n_out
 
 
-def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Progress, stage="render") -> int:
+def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Progress, stage="render",
+            meters=None) -> int:
     """Warp and encode ``(source_frame, correction)`` pairs; returns frames written.
 
     Warping runs in the writer thread, beside the encoder.  Both outputs are
@@ -236,6 +264,9 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
     def write(item):
         fr, correction = item
         img, is_planes = renderer.render(fr, correction, planes=sink.takes_i420)
+        if meters is not None:
+            meters[0].push(fr.luma)
+            meters[1].push(_luma(img, is_planes))
         if is_planes:
             sink.write_i420(img, pts=fr.pts)
             img = cv2.cvtColor(img, cv2.COLOR_YUV2BGR_I420) if panel_sink is not None else None

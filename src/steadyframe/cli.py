@@ -46,6 +46,8 @@ def _add_stabilize_options(p: argparse.ArgumentParser) -> None:
     o.add_argument("--from-transforms", metavar="FILE", help="re-render from a transforms log, skipping analysis")
     o.add_argument("--panels", metavar="FILE", help="write a four-panel comparison video")
     o.add_argument("--plot", metavar="FILE", help="write the trajectory plot (PNG)")
+    o.add_argument("--measure", action="store_true",
+                   help="measure the motion left in the output video itself (about 1 ms a frame)")
     o.add_argument("--json", action="store_true", help="print the summary as one JSON document")
     o.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
 
@@ -102,13 +104,16 @@ def _print_summary(s: dict) -> None:
     if has("motion_intensity", "mean_displacement_px"):
         lines.append(f"  motion       {s['motion_intensity']} intensity, {s['mean_displacement_px']} px mean "
                      f"inter-frame shift")
-    out = s.get("path_roughness_out_px", s.get("roughness_out_px"))
-    if has("roughness_in_px") and out is not None:
-        tail = f", mean correction {s['mean_correction_px']} px" if has("mean_correction_px") else ""
-        lines.append(f"  shake        roughness {s['roughness_in_px']} -> {out} px/frame^2 "
-                     f"(RMS second difference of the camera path){tail}")
+    tail = f", mean correction {s['mean_correction_px']} px" if has("mean_correction_px") else ""
+    if has("roughness_in_measured_px", "roughness_out_px"):
+        lines.append(f"  shake        roughness {s['roughness_in_measured_px']} -> {s['roughness_out_px']} px/frame^2, "
+                     f"high-frequency jitter {s.get('hf_jitter_in_px')} -> {s.get('hf_jitter_out_px')} px "
+                     f"(measured on the videos){tail}")
+    elif has("roughness_in_px", "path_roughness_out_px"):
+        lines.append(f"  shake        roughness {s['roughness_in_px']} -> {s['path_roughness_out_px']} px/frame^2 "
+                     f"(estimated from the camera path; --measure measures the output){tail}")
     if (s.get("max_zoom") or 1.0) > 1.0:
-        lines.append(f"  crop zoom    up to {s['max_zoom']}x")
+        lines.append(f"  zoom         {s.get('min_zoom', 1.0)}x to {s['max_zoom']}x (mean {s.get('mean_zoom', 1.0)}x)")
     for kind, path in (s.get("outputs") or {}).items():
         if kind != "video":
             lines.append(f"  {kind:<12} {path}")
@@ -127,7 +132,7 @@ def _cmd_stabilize(args) -> int:
     try:
         res = stabilize(args.input, args.output, preset=args.preset, transforms=args.transforms,
                         panels=args.panels, plot=args.plot, from_transforms=args.from_transforms,
-                        progress=progress, **opts)
+                        progress=progress, measure=args.measure, **opts)
     finally:
         close()
     if args.json:

@@ -111,8 +111,10 @@ class ChannelConfig:
         candidate score (scaled down in low-texture regions); 0 disables.
     weights : str
         ``superpoint`` only: a state-dict file (MagicLeap ``superpoint_v1.pth``
-        layout or one written by ``steadyframe.features.superpoint.train``);
-        empty uses the weights shipped with steadyframe.
+        layout or one written by ``steadyframe.features.superpoint.train``;
+        needs PyTorch) or an ``.onnx`` model (``python -m
+        steadyframe.features.superpoint.export_onnx``); empty uses the model
+        shipped with steadyframe.
     hybrid_interval : int
         ``superpoint`` only: when > 0, run the network on a keyframe every N
         frames and track its keypoints with KLT in between, re-anchoring early
@@ -124,9 +126,10 @@ class ChannelConfig:
     deep_width : int
         ``superpoint`` / ``aliked``: when > 0, the network sees the analysis
         frame downscaled to at most this width (keypoints are mapped back).
-    deep_runtime : {"torch", "onnx"}
-        ``superpoint`` only: run the network with PyTorch, or export it once to
-        ONNX and run it in onnxruntime (``pip install 'steadyframe[onnx]'``).
+    deep_runtime : {"onnx", "torch"}
+        ``superpoint`` only: ``onnx`` (default) runs the shipped ONNX model in
+        onnxruntime, no PyTorch needed (``pip install 'steadyframe[onnx]'``);
+        ``torch`` runs it in PyTorch (``pip install 'steadyframe[deep]'``).
     """
 
     name: str = "klt"
@@ -202,8 +205,11 @@ class FitConfig:
         A fit supported by less than this fraction of the correspondences is a
         failed fit (a consensus found in noise, or a moving object taking over).
     reject_moving : float
-        Drop correspondences whose displacement departs from the dominant one by
-        more than this many pixels before fitting (seed 003); 0 disables.
+        Drop correspondences whose residual from the background motion (the
+        one motion supported over most of the frame, and consistent with the
+        camera's recent motion) exceeds this many pixels before fitting; must
+        stay below about 2/3 of moving objects' speed relative to the
+        background, in px/frame; 0 disables.
     fallback : {"direct", "predict", "identity"}
         First fallback when features fail (direct alignment, then prediction,
         then identity follow in that order).
@@ -247,16 +253,25 @@ class SmoothConfig:
         Strength, in frames (Gaussian sigma is ``radius / 2``; window ``2*radius+1``).
     lookahead : int or None
         Future frames the smoother may use; None is offline (the whole clip).
+    crop_ratio : float
+        ``l1`` only: the crop window keeps this fraction of each side (the
+        output is zoomed by its inverse); 0 chooses it (offline: the least
+        crop that a Gaussian path of half the radius needs; with a lookahead:
+        0.9).
     """
 
     method: str = "gaussian"
     radius: int = 30
     lookahead: int | None = None
+    crop_ratio: float = 0.0
 
     def __post_init__(self):
         _check(0 <= self.radius <= 10_000, f"smoothing radius must be 0..10000 frames, got {self.radius}")
         _check(self.lookahead is None or 0 <= self.lookahead <= 10_000,
                f"lookahead must be 0..10000 frames, got {self.lookahead}")
+        _check(isinstance(self.crop_ratio, (int, float)) and not isinstance(self.crop_ratio, bool)
+               and (self.crop_ratio == 0 or 0.3 <= self.crop_ratio <= 1.0),
+               f"crop ratio must be 0 (automatic) or in [0.3, 1], got {self.crop_ratio!r}")
 
 
 @dataclass(frozen=True)
@@ -335,7 +350,7 @@ PRESETS: dict[str, Config] = {
     # Drones: similarity model with moving-object rejection, strong smoothing, crop.
     "uav": Config(
         channel=ChannelConfig(name="klt"),
-        fit=FitConfig(model="similarity", reject_moving=8.0),
+        fit=FitConfig(model="similarity", reject_moving=2.0),
         smooth=SmoothConfig(method="gaussian", radius=30),
         render=RenderConfig(border="crop"),
         preset="uav",
@@ -398,6 +413,8 @@ OPTIONS: dict[str, Option] = {
     "strength": Option("smooth", "radius", "smoothing strength in frames", flag=""),
     "lookahead": Option("smooth", "lookahead", "follow the path with this many future frames, in one pass",
                         metavar="FRAMES", shown_default="the whole clip"),
+    "crop_ratio": Option("smooth", "crop_ratio", "l1 path: keep this fraction of each side of the frame",
+                         shown_default="automatic, the least crop the path needs"),
     "border": Option("render", "border", "border policy", "border"),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),

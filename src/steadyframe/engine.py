@@ -38,7 +38,7 @@ from .types import FrameReport, OptionError, SteadyframeError
 from .warp import zoom_matrix
 
 __all__ = ["PathPlan", "PathStep", "PathFollower", "plan_clip", "Stabilizer", "StabilizedFrame",
-           "stream_lookahead", "one_pass_lookahead"]
+           "stream_lookahead", "one_pass_lookahead", "auto_crop", "check_config"]
 
 
 @dataclass
@@ -74,6 +74,31 @@ class PathStep:
     zoom: float
 
 
+#: Crop of the ``l1`` path with a bounded lookahead when none is set (the whole clip is not known).
+STREAM_CROP = 0.9
+
+
+def auto_crop(motions: np.ndarray, size: tuple[int, int], *, radius: int, max_zoom: float) -> float:
+    """The least crop (kept fraction of each side) that a Gaussian path of ``radius`` needs.
+
+    That path is one that fits the crop, so the L1-optimal path under the same
+    crop is at least as smooth in the L1 sense; clamped so that the zoom
+    stays within ``[1, max_zoom]``.
+    """
+    from .smoothing import make_smoother
+    from .trajectory import accumulate
+    from .warp import required_zoom
+    from .config import SmoothConfig
+
+    C = accumulate(motions)
+    P = to_params(C, size)
+    S = from_params(make_smoother(SmoothConfig(method="gaussian", radius=int(radius))).smooth(P), size)
+    W, _ = clamp_corrections(corrections(C, S), size)
+    need = required_zoom(W, size)
+    z = float(np.clip(np.max(need[np.isfinite(need)], initial=1.0), 1.0, max_zoom))
+    return min(1.0 / z, 1.0 - 2.0 / min(size))
+
+
 def _next_trajectory(C: np.ndarray, motion: np.ndarray) -> np.ndarray:
     c = motion @ C
     return c / c[2, 2] if abs(c[2, 2]) > 1e-12 else c
@@ -105,6 +130,26 @@ def one_pass_lookahead(cfg: Config) -> int | None:
     return int(lag + (border.lag or 0))
 
 
+def check_config(cfg: Config) -> None:
+    """Build every stage of ``cfg`` once, so a bad setting fails before any work (one-line OptionError).
+
+    A channel whose libraries or weights cannot load is reported as an
+    OptionError too.
+    """
+    from .features import make_channel
+    from .motion.estimators import check_estimator
+
+    make_smoother(cfg.smooth)
+    make_border(cfg.render.border, (2, 2))
+    check_estimator(cfg.fit.model, cfg.fit.estimator)
+    try:
+        make_channel(cfg.channel)
+    except SteadyframeError:
+        raise
+    except Exception as exc:  # a channel whose libraries or weights fail to load
+        raise OptionError(f"channel {cfg.channel.name!r} cannot start: {type(exc).__name__}: {exc}") from None
+
+
 class PathFollower:
     """Inter-frame motions in, per-frame corrections out.
 
@@ -125,7 +170,19 @@ class PathFollower:
         self.smoother = make_smoother(cfg.smooth)
         self.border: BorderPolicy = make_border(cfg.render.border, self.size, max_zoom=cfg.render.max_zoom,
                                                 radius=max(1, cfg.smooth.radius))
-        self._stream = None if lookahead is None else self.smoother.stream(int(lookahead))
+        self._plans = bool(getattr(self.smoother, "plans_corrections", False))
+        if self._plans:  # a path planned under the crop constraint (l1): motions in, corrections out
+            from .smoothing.l1_crop import DOF
+
+            self._dof = DOF[cfg.fit.model]
+            self._crop = cfg.smooth.crop_ratio or (STREAM_CROP if lookahead is not None else None)
+            self._auto_radius = max(1, cfg.smooth.radius // 2)
+            self._max_zoom = cfg.render.max_zoom
+            self._motions: list[np.ndarray] = []
+            self._stream = None if lookahead is None else self.smoother.correction_stream(
+                self.size, crop=self._crop, dof=self._dof, lookahead=int(lookahead))
+        else:
+            self._stream = None if lookahead is None else self.smoother.stream(int(lookahead))
         self._zooms = None if lookahead is None else self.border.stream()
         self._C = np.eye(3)
         self._angle = 0.0
@@ -141,7 +198,15 @@ class PathFollower:
         p[2] += 2 * math.pi * round((self._angle - p[2]) / (2 * math.pi))  # keep the angle continuous
         self._angle = p[2]
         self._waiting.append((self.frames_in, self._C.copy()))
+        first = self.frames_in == 0
         self.frames_in += 1
+        if self._plans:
+            m = None if first else np.asarray(motion, dtype=np.float64)
+            if self._stream is None:
+                if m is not None:
+                    self._motions.append(m)
+                return []
+            return self._planned(self._stream.push(m))
         if self._stream is None:
             self._params.append(p)
             return []
@@ -150,18 +215,39 @@ class PathFollower:
     def flush(self) -> list[PathStep]:
         """End of the clip: the corrections of every frame still waiting."""
         if self._stream is not None:
-            return self._steps(self._stream.flush())
+            return (self._planned if self._plans else self._steps)(self._stream.flush())
         if not self._waiting:
             return []
         C = np.stack([c for _, c in self._waiting])
-        S = from_params(self.smoother.smooth(np.stack(self._params)), self.size)
-        W, _ = clamp_corrections(corrections(C, S), self.size)
+        if self._plans:
+            motions = np.stack(self._motions) if self._motions else np.zeros((0, 3, 3))
+            crop = self._crop or auto_crop(motions, self.size, radius=self._auto_radius, max_zoom=self._max_zoom)
+            W = self.smoother.corrections(motions, self.size, crop=crop, dof=self._dof)
+            self._motions.clear()
+            S = np.linalg.inv(zoom_matrix(1.0 / crop, self.size)) @ W @ C
+        else:
+            S = from_params(self.smoother.smooth(np.stack(self._params)), self.size)
+            W, _ = clamp_corrections(corrections(C, S), self.size)
         zoom = np.asarray(self.border.plan(W), dtype=np.float64)
         W = self.border.apply(W, zoom)
+        if self._plans:
+            zoom = zoom / crop
         steps = [PathStep(i, c, s, w, float(z)) for (i, c), s, w, z in zip(self._waiting, S, W, zoom)]
         self._waiting.clear()
         self._params.clear()
         return steps
+
+    def _planned(self, ready) -> list[PathStep]:
+        out = []
+        unzoom = np.linalg.inv(zoom_matrix(1.0 / self._crop, self.size))
+        for idx, W in ready:
+            i, C = self._waiting.popleft()
+            assert i == idx, (i, idx)
+            zoom = float(self._zooms.step(W))  # the crop keeps borders out: a safety net only
+            if zoom != 1.0:
+                W = zoom_matrix(zoom, self.size) @ W
+            out.append(PathStep(i, C, unzoom @ W @ C, W, zoom / self._crop))
+        return out
 
     def _steps(self, ready) -> list[PathStep]:
         out = []
@@ -250,17 +336,8 @@ class Stabilizer:
         self.render = render
         self.on_report = on_report
         self.lookahead = stream_lookahead(self.cfg)
-        # validate every stage now, so a bad setting fails here and not at the first frame
-        make_smoother(self.cfg.smooth)
+        check_config(self.cfg)  # a bad setting fails here, not at the first frame
         self._renderer = Renderer(make_border(self.cfg.render.border, (2, 2)))
-        from .features import make_channel
-
-        try:
-            make_channel(self.cfg.channel)
-        except SteadyframeError:
-            raise
-        except Exception as exc:  # a channel whose libraries or weights fail to load
-            raise OptionError(f"channel {self.cfg.channel.name!r} cannot start: {type(exc).__name__}: {exc}") from None
         self.reset()
 
     def reset(self) -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from steadyframe.config import SmoothConfig
-from steadyframe.smoothing import SMOOTHERS, L1Smoother, Smoother, make_smoother
+from steadyframe.smoothing import SMOOTHERS, L1BandSmoother, L1Smoother, Smoother, make_smoother
 from steadyframe.types import OptionError
 
 N = 600
@@ -39,14 +39,15 @@ def reduction(name, kind, radius=R):
 
 
 def test_registry_and_factory():
-    assert SMOOTHERS.names() == sorted(ONLINE + ["l1"])
+    assert SMOOTHERS.names() == sorted(ONLINE + ["l1", "l1-band"])
     sm = make_smoother(SmoothConfig(method="kalman", radius=7, lookahead=0))
     assert sm.name == "kalman" and sm.radius == 7
     with pytest.raises(OptionError):
         make_smoother(SmoothConfig(method="wobble"))
     with pytest.raises(OptionError, match="offline only"):
-        make_smoother(SmoothConfig(method="l1", lookahead=5))
-    assert isinstance(make_smoother(SmoothConfig(method="l1")), L1Smoother)
+        make_smoother(SmoothConfig(method="l1-band", lookahead=5))
+    assert isinstance(make_smoother(SmoothConfig(method="l1-band")), L1BandSmoother)
+    assert isinstance(make_smoother(SmoothConfig(method="l1", lookahead=5)), L1Smoother)  # model-predictive
     with pytest.raises(OptionError):
         SMOOTHERS.get("gaussian")(radius=-1)
 
@@ -61,7 +62,7 @@ def test_lag_and_offline_flags():
     for name in FIR:
         assert SMOOTHERS.get(name)(radius=R).lag == R
     assert SMOOTHERS.get("kalman")(radius=R).lag is None
-    assert SMOOTHERS.get("l1")(radius=R).requires_offline
+    assert SMOOTHERS.get("l1-band")(radius=R).requires_offline
     assert not any(SMOOTHERS.get(n)(radius=R).requires_offline for n in ONLINE)
 
 
@@ -72,9 +73,9 @@ def test_lag_and_offline_flags():
 # gaussian 14, kalman 140, kalman-median 140, median 2.7, l1 14.
 @pytest.mark.parametrize("name,kind,factor", [
     ("average", "white", 4.0), ("gaussian", "white", 4.0), ("kalman", "white", 4.0),
-    ("kalman-median", "white", 4.0), ("median", "white", 1.7), ("l1", "white", 3.0),
+    ("kalman-median", "white", 4.0), ("median", "white", 1.7), ("l1-band", "white", 3.0),
     ("average", "sine", 6.0), ("gaussian", "sine", 10.0), ("kalman", "sine", 50.0),
-    ("kalman-median", "sine", 50.0), ("median", "sine", 2.3), ("l1", "sine", 8.0),
+    ("kalman-median", "sine", 50.0), ("median", "sine", 2.3), ("l1-band", "sine", 8.0),
 ])
 def test_jitter_reduction(name, kind, factor):
     assert reduction(name, kind) >= factor
@@ -118,7 +119,7 @@ def test_linear_pan_kept():
 def test_ends_have_no_padding_drag():
     # constant path with jitter-free ends: renormalised kernels keep it constant
     path = np.full((50, 2), 7.0)
-    for name in ONLINE + ["l1"]:
+    for name in ONLINE + ["l1-band"]:
         np.testing.assert_allclose(SMOOTHERS.get(name)(radius=R).smooth(path), path, atol=1e-9)
 
 
@@ -133,7 +134,7 @@ def test_lock_and_none():
     np.testing.assert_array_equal(none.causal(raw, 3), raw)
 
 
-@pytest.mark.parametrize("name", [n for n in ONLINE + ["l1"] if n != "lock"])
+@pytest.mark.parametrize("name", [n for n in ONLINE + ["l1-band"] if n != "lock"])
 def test_radius_zero_is_identity(name):
     raw = trend(100) + jitter("white", 100)
     sm = SMOOTHERS.get(name)(radius=0)
@@ -240,7 +241,7 @@ def test_median_removes_spike():
 
 def _l1_case(n=N, seed=0):
     raw = trend(n) + jitter("white", n, seed)
-    sm = SMOOTHERS.get("l1")(radius=R)
+    sm = SMOOTHERS.get("l1-band")(radius=R)
     return raw, sm, sm.smooth(raw)
 
 
@@ -261,9 +262,9 @@ def test_l1_within_bound_and_piecewise_linear():
 
 
 def test_l1_chunks_match_one_program():
-    from steadyframe.smoothing.l1 import l1_path
+    from steadyframe.smoothing.l1_band import l1_path
     raw = trend(700) + jitter("white", 700, seed=3)
-    b = float(SMOOTHERS.get("l1")(radius=R).bounds(raw)[0])
+    b = float(SMOOTHERS.get("l1-band")(radius=R).bounds(raw)[0])
     w = (10.0, 1.0, 100.0)
     obj = lambda x: sum(wk * np.abs(np.diff(x, k + 1)).sum() for k, wk in enumerate(w))  # noqa: E731
     chunked = l1_path(raw[:, 0], b, chunk=150, overlap=50)
@@ -274,10 +275,10 @@ def test_l1_chunks_match_one_program():
 
 def test_l1_is_offline_only():
     raw = trend(60)
-    sm = SMOOTHERS.get("l1")(radius=5)
-    with pytest.raises(OptionError, match="l1 smoother is offline only"):
+    sm = SMOOTHERS.get("l1-band")(radius=5)
+    with pytest.raises(OptionError, match="l1-band smoother is offline only"):
         sm.causal(raw, 10)
-    with pytest.raises(OptionError, match="l1 smoother is offline only"):
+    with pytest.raises(OptionError, match="l1-band smoother is offline only"):
         sm.stream(0)
     np.testing.assert_array_equal(sm.causal(raw, None), sm.smooth(raw))
 
@@ -285,7 +286,7 @@ def test_l1_is_offline_only():
 def test_l1_keeps_linear_pan():
     t = np.arange(200, dtype=float)
     pan = np.stack([2.0 * t, -t], axis=1) + jitter("white", 200)
-    sm = SMOOTHERS.get("l1")(radius=R)
+    sm = SMOOTHERS.get("l1-band")(radius=R)
     out = sm.smooth(pan)
     line = np.stack([2.0 * t, -t], axis=1)
     assert np.all(np.abs(out - pan) <= sm.bounds(pan) + 1e-9)

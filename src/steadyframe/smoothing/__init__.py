@@ -5,12 +5,18 @@ cumulative camera transform of frame ``i``); a smoother returns the smoothed
 path of the same shape, columns treated independently.
 
 Registered names (``SMOOTHERS.names()``): ``average``, ``gaussian``,
-``kalman``, ``kalman-median``, ``l1``, ``lock``, ``median``, ``none``.
+``kalman``, ``kalman-median``, ``l1`` (crop-constrained), ``l1-band``, ``lock``,
+``median``, ``none``.
 
+>>> import numpy as np
+>>> path = np.cumsum(np.random.default_rng(0).normal(size=(120, 2)), axis=0)
 >>> sm = make_smoother(SmoothConfig(method="gaussian", radius=15))
 >>> smoothed = sm.smooth(path)                 # offline
 >>> live = sm.causal(path, lookahead=5)        # out[t] uses path[:t + 6]
->>> st = sm.stream(5); st.push(path[0]) ...; st.flush()   # == causal
+>>> st = sm.stream(5)                          # the same, sample by sample
+>>> out = [o for p in path for o in st.push(p)] + st.flush()
+>>> bool(np.allclose(np.stack([v for _, v in out]), live))
+True
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from .identity import IdentitySmoother
 from .kalman import KalmanSmoother
 from .kalman_median import KalmanMedianSmoother
 from .l1 import L1Smoother
+from .l1_band import L1BandSmoother
 from .lock import LockSmoother
 from .median import MedianSmoother
 
@@ -42,6 +49,7 @@ __all__ = [
     "KalmanSmoother",
     "KalmanMedianSmoother",
     "L1Smoother",
+    "L1BandSmoother",
     "LockSmoother",
     "MedianSmoother",
 ]
