@@ -340,10 +340,7 @@ def corpus_root(corpus) -> Path:
     return corpus["good_mkv"].parent
 
 
-KNOWN_EVALUATE = {
-    "report_folder_of_a_failed_run": "evaluate creates the report folder before reading its inputs, so a failed "
-                                     "run leaves an empty folder (check with ensure_folder(create=False) first)",
-}
+KNOWN_EVALUATE: dict[str, str] = {}
 
 
 def _params(cases: dict):
