@@ -104,3 +104,11 @@ def test_default_removes_most_jitter_on_a_dark_clip_with_a_moving_lamp():
     r = L.run_lowlight(None, size=(320, 180), n_frames=60)
     assert r["exact_removed"] >= 0.5
     assert r["exact_out"] < 0.5 * r["exact_in"]
+
+
+def test_cli_prints_the_lowlight_table(capsys):
+    from steadyframe.cli import main
+
+    assert main(["bench", "lowlight", "--frames", "20", "--size", "160x96", "--jitter", "impacts"]) == 0
+    out = capsys.readouterr().out
+    assert "synthetic lamp 160x96 impacts" in out and "removed" in out

@@ -115,9 +115,11 @@ def _trimmed(src: Path, folder: Path, max_frames: int) -> tuple[Path, int, tuple
 
 
 def run_lowlight(video: str | os.PathLike | None = None, *, max_frames: int = 240, size=(480, 272),
-                 n_frames: int = 120, seed: int = 0, preset: str = "default", **options) -> dict:
-    """Stabilize the synthetic lamp clip (or ``video``, its first ``max_frames`` frames) with
-    ``preset`` and ``options``; return the input and output jitter and the share removed."""
+                 n_frames: int = 120, seed: int = 0, jitter: str = "vibration", preset: str = "default",
+                 **options) -> dict:
+    """Stabilize the synthetic lamp clip (shake ``jitter``: vibration, impacts or handheld) or
+    ``video`` (its first ``max_frames`` frames) with ``preset`` and ``options``; return the
+    input and output jitter and the share removed."""
     from ..api import stabilize
 
     if not 3 <= int(max_frames) <= 100_000:
@@ -127,10 +129,10 @@ def run_lowlight(video: str | os.PathLike | None = None, *, max_frames: int = 24
         tmp = Path(tmp)
         clip = None
         if video is None:
-            clip = lamp_clip(size, n_frames, seed)
+            clip = lamp_clip(size, n_frames, seed, jitter=jitter)
             src = tmp / "input.mkv"
             _encode(lamp_frames(clip), src, clip.size, clip.spec.fps, "ffv1")
-            name, frames = f"synthetic lamp {clip.size[0]}x{clip.size[1]}", clip.n_frames
+            name, frames = f"synthetic lamp {clip.size[0]}x{clip.size[1]} {jitter}", clip.n_frames
         else:
             if not Path(video).is_file():
                 raise InputError(f"video not found: {video}")
