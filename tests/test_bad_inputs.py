@@ -423,6 +423,48 @@ def test_named_pipe_source(corpus, tmp_path, capfd, payload, expect):
     assert sorted(p.name for p in out.iterdir()) == ["o.mp4"]
 
 
+def _clip_with_audio(path: Path, frames) -> Path:
+    with av.open(str(path), "w") as out:
+        vs = out.add_stream("libx264", rate=30)
+        vs.width, vs.height, vs.pix_fmt = W, H, "yuv420p"
+        aus = out.add_stream("aac", rate=16000, layout="mono")
+        for i, img in enumerate(frames):
+            f = av.VideoFrame.from_ndarray(img, format="bgr24")
+            f.pts = i
+            for p in vs.encode(f):
+                out.mux(p)
+        for p in vs.encode(None):
+            out.mux(p)
+        t = np.arange(int(16000 * len(frames) / 30)) / 16000
+        for start in range(0, len(t), 1024):
+            af = av.AudioFrame.from_ndarray((0.3 * np.sin(2 * np.pi * 440 * t[start:start + 1024]))
+                                            .astype(np.float32)[None], format="fltp", layout="mono")
+            af.sample_rate, af.pts = 16000, start
+            for p in aus.encode(af):
+                out.mux(p)
+        for p in aus.encode(None):
+            out.mux(p)
+    return path
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes")
+@pytest.mark.xfail(strict=False, reason="api.stabilize passes the source's path as audio_from; a pipe cannot be "
+                                        "opened again, so its audio is left out (pass the opened source instead)")
+def test_named_pipe_source_keeps_its_audio(corpus, tmp_path, capfd):
+    clip = _clip_with_audio(tmp_path / "a.mkv", read_frames(corpus["good"]))
+    fifo = tmp_path / "in.pipe"
+    os.mkfifo(fifo)
+    t = _feed(fifo, clip.read_bytes())
+    try:
+        run = _run_main(["stabilize", fifo, tmp_path / "o.mp4", "-q"], capfd)
+    finally:
+        _release(fifo, t)
+    assert run.rc == 0, run.stderr
+    with av.open(str(tmp_path / "o.mp4")) as c:
+        assert len(c.streams.audio) == 1
+    assert run.lines == []
+
+
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes")
 @pytest.mark.xfail(strict=False, reason="api.stabilize opens the source a second time for a two-pass run "
                                         "(crop border); a pipe cannot be re-opened, so it waits for a writer")
