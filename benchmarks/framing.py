@@ -577,6 +577,26 @@ def _targets(clips: list, sf_label: str, vs_label: str) -> str | None:
             f"mean zoom no larger on {zoom}/{n}; lower roughness on {rough}/{n}.")
 
 
+def _fill_targets(clips: list, fill_label: str, base_label: str) -> str | None:
+    """The bar for full-frame fill: zoom 1, no more black detected than in the input, jitter within
+    10 % of the cropped default's."""
+    rows = [(c["runs"]["input"], c["runs"][fill_label], c["runs"].get(base_label, {})) for c in clips
+            if c["runs"].get(fill_label, {}).get("measure") and c["runs"].get("input", {}).get("measure")]
+    if not rows:
+        return None
+    n = len(rows)
+    zoom = sum(1 for _, f, _ in rows if (f.get("zoom_max") or 1.0) <= 1.0005)
+    black = sum(1 for i, f, _ in rows if f["measure"]["border_frames"] <= i["measure"]["border_frames"])
+    js = [(f.get("jitter_px"), b.get("jitter_px")) for _, f, b in rows]
+    js = [(a, b) for a, b in js if a is not None and b is not None]
+    line = (f"`{fill_label}` on {n} clips: zoom 1 on {zoom}/{n}; no more frames with black fill detected than in "
+            f"the input on {black}/{n}")
+    if js:
+        line += (f"; residual jitter within 10 % of `{base_label}`'s on "
+                 f"{sum(1 for a, b in js if a <= 1.1 * b)}/{len(js)}")
+    return line + "."
+
+
 def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: str,
            image_jitter: bool = False) -> str:
     """The Markdown report: a table and a summary per clip group, then the check of the fits."""
@@ -612,6 +632,10 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
                            [[x for i, x in enumerate(r) if i not in sdrop] for r in srows], digits=3))
         vs = next((lab for lab in labels if lab.startswith("vid.stab optzoom=1")), None)
         line = _targets(cs, "default", vs) if "default" in labels and vs else None
+        if line:
+            out.append("\n" + line)
+        fill = next((lab for lab in labels if lab.startswith("border=fill")), None)
+        line = _fill_targets(cs, fill, "default") if fill else None
         if line:
             out.append("\n" + line)
         out.append("")
