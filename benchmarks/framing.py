@@ -648,7 +648,7 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
             p, f = r["plan"], r["fit"]
             err = 100 * abs(f["scale_mean"] - p["scale_mean"]) / p["scale_mean"]
             n_fit = len(r["measure"]["fit_scale"])
-            rows.append([name, label, r["summary_zoom"], p["scale_mean"], f["scale_mean"], f"{err:.2f}",
+            rows.append([name, label, r["summary_zoom"], p["scale_mean"], f["scale_mean"], f"{err:.3f}",
                          _pct(p["uncovered_frames"]), _pct(f["uncovered_frames"]), _pct(p["uncovered_mean"]),
                          _pct(f["uncovered_mean"]), r.get("jitter_px"), r.get("fit_jitter_px"),
                          f"{n_fit}/{n_fit + r['measure']['fit_failed']}"])
@@ -662,7 +662,7 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
                "and each output frame's correction (`run`) or fit (`fit`), in output pixels. Roughness: measured "
                "on the output frames, in output pixels per frame². Border: output pixels that no pixel of the "
                "same input frame lands on, whatever fills them (black, a replicated edge, other frames); a frame "
-               f"counts when more than {UNCOVERED_ROWS} pixel rows' worth along its longer side are border. Black "
+               f"counts when more than {UNCOVERED_ROWS:g} pixel row's worth along its longer side is border. Black "
                "fill detected: `steadyframe.metrics.BorderTracker` on the decoded output, a cross-check only (the "
                "`input` rows are its false alarms on dark scenery; it misses thin slivers and vid.stab's "
                "`crop=black` border, which fades the picture into dark grey). Zoom and border: `run` = "
