@@ -136,17 +136,17 @@ def add_parsers(sub) -> None:
     bsub = b.add_subparsers(dest="bench_command", metavar="BENCH", parser_class=type(b))
     bsub.required = True
 
-    a = bsub.add_parser("accuracy", help="seed 001's motion-accuracy protocol on photographs")
+    a = bsub.add_parser("accuracy", help="motion-accuracy protocol of 'Feature Matching-Based Algorithm: A Comprehensive Comparative Analysis for Video Stabilization' on photographs")
     a.add_argument("--channel", action="append", choices=CHANNELS.names(),
                    help="channel to test (repeatable; default: all)")
     a.add_argument("--runs", type=int, default=5, help="repeated runs, RNG seeds seed..seed+N-1 (default: %(default)s)")
     a.add_argument("--seed", type=int, default=0, help="first RNG seed (default: %(default)s)")
     a.add_argument("--estimator", default="rigid2pt", choices=ESTIMATORS.names(),
-                   help="robust estimator, model rigid (default: %(default)s, seed 001)")
+                   help="robust estimator, model rigid (default: %(default)s, as in the comparative study)")
     a.add_argument("--matcher", default="flann", choices=["bf", "flann"], help="descriptor matcher (default: %(default)s)")
-    a.add_argument("--ratio", type=float, default=0.7, help="Lowe ratio (default: %(default)s, seed 001)")
+    a.add_argument("--ratio", type=float, default=0.7, help="Lowe ratio (default: %(default)s, as in the comparative study)")
     a.add_argument("--design", default="paired", choices=["paired", "separate"],
-                   help="paired: (Tx, Ty) together as in seed 001's tables; separate: Tx, Ty alone (default: %(default)s)")
+                   help="paired: (Tx, Ty) together as in the comparative study's tables; separate: Tx, Ty alone (default: %(default)s)")
     a.add_argument("--protocol", default="improved", choices=list(PROTOCOLS),
                    help="improved: all matches, Lucas-Kanade refined, wrong fits counted as failures; published: "
                         "the comparative study as published (best 100 matches, no refinement, wrong fits in the "
@@ -154,7 +154,7 @@ def add_parsers(sub) -> None:
     a.add_argument("--noise", type=float, default=0.0, help="sensor noise sigma added per run (default: 0)")
     a.add_argument("--size", default="640x480", help="image size WxH (default: %(default)s)")
     a.add_argument("--images", metavar="DIR", help="run on the photographs in DIR instead of the built-in set")
-    a.add_argument("--plot", metavar="DIR", help="write figures like seed 001's Figs 5.4-5.6 into DIR")
+    a.add_argument("--plot", metavar="DIR", help="write figures like the comparative study's Figs 5.4-5.6 into DIR")
     a.add_argument("--json", action="store_true", help="print records and summary as one JSON document")
     a.add_argument("--quiet", "-q", action="store_true", help="no progress")
     a.set_defaults(func=_cmd_accuracy)
@@ -173,7 +173,7 @@ def add_parsers(sub) -> None:
     ll.add_argument("--json", action="store_true", help="print the rows as one JSON document")
     ll.set_defaults(func=_cmd_lowlight)
 
-    r = bsub.add_parser("ablation", help="seed 000's Table 4: detector refinements on the synthetic suite")
+    r = bsub.add_parser("ablation", help="detector refinements of the mine-rescue robot stabilizer's ablation (its Table 4) on the synthetic suite")
     r.add_argument("--channel", action="append", choices=sorted(ABLATION_ROWS),
                    help="channel (repeatable; default: orb)")
     r.add_argument("--clips", nargs="+", metavar="CLIP",

@@ -74,7 +74,7 @@ def test_records_have_the_keys_and_summary(small_image):
     s = res["summary"]["by_class"][small_image.density_class]["orb"]
     assert s["failures"] == 0 and s["tx"]["mean"] < 0.1 and s["theta"]["mean"] < 0.1
     text = A.format_report(res)
-    assert "seed" in text and "GT Tx" in text
+    assert "study" in text and "GT Tx" in text
 
 
 def test_cli_json_is_one_document(tmp_path, capsys):

@@ -36,6 +36,11 @@ Protocol (seed 001, sections 5.1-5.3)
   (``scale = 1``), fallback disabled (``identity``).  A run *fails* when the
   channel's own fit failed (too few correspondences or inliers, implausible
   motion); failures are counted and never averaged as errors.
+* **Protocols.** ``improved`` (the default) uses every match, refines each
+  by the channel's Lucas-Kanade step and counts a wrong fit (corner error over
+  :data:`GROSS_PX`) as a failure; ``published`` reproduces the study as
+  published: the best 100 matches by descriptor distance (Top-N), no
+  refinement, and wrong fits averaged with the others.
 * **Runs.** ``runs`` repetitions with RNG seeds ``seed + run`` (RANSAC
   sampling; and the noise when ``noise > 0``).  Errors are ``|est - gt|``;
   statistics are mean and (population) standard deviation over the
@@ -571,7 +576,7 @@ def format_report(result: dict) -> str:
     summ, st = result["summary"], result["settings"]
     chans = st["channels"]
     out = []
-    out.append(f"steadyframe bench accuracy: seed 001 protocol, {st['runs']} run(s), estimator "
+    out.append(f"steadyframe bench accuracy: the comparative study's protocol, {st['runs']} run(s), estimator "
                f"{st['estimator']} (rigid), {st['matcher']} ratio {st['ratio']}, "
                f"{st['size'][0]}x{st['size'][1]}, design {st['design']}, noise {st['noise']}")
     if st.get("protocol") == "published":
@@ -601,7 +606,7 @@ def format_report(result: dict) -> str:
             title = {"translation": "translation (Tx, Ty together, theta = 0)", "tx": "Tx alone",
                      "ty": "Ty alone", "rotation": "rotation (theta alone)"}[exp]
             out.append("")
-            out.append(f"[{cls}-feature images: {', '.join(imgs)}] {title}  (cf. seed 001 Tables "
+            out.append(f"[{cls}-feature images: {', '.join(imgs)}] {title}  (cf. the study's Tables "
                        f"{ {'high': '5.1', 'medium': '5.2', 'low': '5.3'}[cls] })")
             header = ["", ""] + [str(s) for s in samples]
             rows = []
@@ -623,7 +628,7 @@ def format_report(result: dict) -> str:
             out.append(_table(rows, header))
     # Table 5.4 shape: class averages over channels per sample, with the seed beside
     out.append("")
-    out.append("mean |error| over channels per sample, ours / seed 001 Table 5.4 (seed: n=10 images/class)")
+    out.append("mean |error| over channels per sample, ours / the study's Table 5.4 ('study': n=10 images/class)")
     header = ["class", "qty"] + [str(s + 1) for s in range(7)]
     rows = []
     for cls in summ["by_class"]:
@@ -637,14 +642,14 @@ def format_report(result: dict) -> str:
                 vals.append(float(np.mean(errs)) if errs else None)
             seed = SEED001["table_5_4"][cls][q]
             rows.append([cls, f"{q} ours"] + [_f(v) for v in vals])
-            rows.append(["", f"{q} seed"] + ([_f(v) for v in seed] if seed else ["n/a"] * 7))
+            rows.append(["", f"{q} study"] + ([_f(v) for v in seed] if seed else ["n/a"] * 7))
     out.append(_table(rows, header))
     # summary per channel and class
     out.append("")
     out.append("summary: mean |error| ± std (Tx, Ty px over translations; theta deg over rotations), "
-               "failures / runs; seed 001's stated averages beside")
+               "failures / runs; the study's stated averages beside")
     header = ["class", "channel", "|err Tx| px", "|err Ty| px", "|err theta| deg", "fail",
-              "seed Tx", "seed Ty", "seed theta"]
+              "study Tx", "study Ty", "study theta"]
     rows = []
     for cls, per in summ["by_class"].items():
         for ch in chans:
@@ -657,7 +662,7 @@ def format_report(result: dict) -> str:
     out.append(_table(rows, header))
     out.append("")
     out.append(solved_table(result))
-    out.append(f"({len(result['records'])} estimations in {st['seconds']} s; seed low class: "
+    out.append(f"({len(result['records'])} estimations in {st['seconds']} s; the study's low class: "
                f"averaged over its detectors only)")
     return "\n".join(out)
 
@@ -733,7 +738,7 @@ def write_plots(result: dict, folder: str | os.PathLike) -> dict:
             ax.set_yscale("symlog", linthresh=1e-3)
             ax.grid(alpha=0.3)
         axes[0].legend()
-        fig.suptitle(f"{cls}-feature images: absolute error per channel (cf. seed 001 Fig. {fig_no[cls]})")
+        fig.suptitle(f"{cls}-feature images: absolute error per channel (cf. the comparative study's Fig. {fig_no[cls]})")
         fig.tight_layout()
         p = d / f"accuracy_{cls}.png"
         fig.savefig(p, dpi=100)
@@ -745,14 +750,14 @@ def write_plots(result: dict, folder: str | os.PathLike) -> dict:
             ax.plot(range(1, 8), curve(cls, q), marker="o", label=f"{cls} (ours)")
             seed = SEED001["table_5_4"][cls][q]
             if seed:
-                ax.plot(range(1, 8), seed, ls="--", marker="x", alpha=0.6, label=f"{cls} (seed 001)")
+                ax.plot(range(1, 8), seed, ls="--", marker="x", alpha=0.6, label=f"{cls} (comparative study)")
         ax.set_xticks(range(1, 8))
         ax.set_xticklabels([f"{v:g}" for v in gts[q]])
         ax.set_ylabel(labels[q])
         ax.set_yscale("symlog", linthresh=1e-3)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("absolute error across feature-density classes, mean over channels (cf. seed 001 Fig. 5.6)")
+    fig.suptitle("absolute error across feature-density classes, mean over channels (cf. the comparative study's Fig. 5.6)")
     fig.tight_layout()
     p = d / "accuracy_classes.png"
     fig.savefig(p, dpi=100)
