@@ -166,3 +166,28 @@ def test_analyzer_records_the_channel_and_feeds_reports_back():
     assert all(s[2] == "klt-inside" for s in seen)
     plain = MotionAnalyzer(build_config(channel="orb", scale=1.0), *SIZE)
     assert plain.analyze(photo, 0).channel == "orb"
+
+
+def test_auto_follows_a_stream_through_textured_and_textureless_scenes(sky):
+    photo = cv2.resize(load_photo("astronaut"), (600, 500))
+    # a sky blurred until KLT finds nothing to track in it
+    sky_canvas = cv2.GaussianBlur(cloudy_sky(1, 700), (0, 0), 3.0)
+    frames, truth = [], []
+    for i in range(30):
+        src = sky_canvas if 10 <= i < 20 else photo
+        x, y = 40 + 1.5 * i, 30 + 0.75 * i        # the camera pans: content moves by (-1.5, -0.75)
+        M = np.array([[1.0, 0.0, -x], [0.0, 1.0, -y]])
+        frames.append(cv2.warpAffine(src, M, SIZE, flags=cv2.INTER_CUBIC))
+    an = MotionAnalyzer(build_config(channel="auto", model="rigid", scale=1.0), *SIZE)
+    reps = [an.analyze(f, i) for i, f in enumerate(frames)]
+    for r in reps[1:]:
+        if r.index in (10, 20):                  # the cuts between scenes
+            continue
+        assert r.status == FitStatus.OK, (r.index, r.reason)
+        tx, ty, th = A.decompose(r.motion, SIZE)
+        tol = 0.15 if 10 < r.index < 20 else 0.1
+        assert abs(tx + 1.5) < tol and abs(ty + 0.75) < tol and abs(th) < 0.05, (r.index, r.channel)
+    used = [r.channel for r in reps]
+    assert used[1:10] == ["klt"] * 9 and used[21:] == ["klt"] * 9
+    assert used[11:20] == ["direct"] * 9
+    assert sum(a != b for a, b in zip(used, used[1:])) <= 4
