@@ -682,7 +682,7 @@ def _synth_list(text: str | None, quick: bool) -> list[tuple[str, str, str]]:
     for item in (s.strip() for s in text.split(",") if s.strip()):
         parts = item.split("-")
         if len(parts) not in (2, 3):
-            raise SystemExit(f"--synthetic: {item!r} is not JITTER-PATH[-INTENSITY]")
+            raise ValueError(f"--synthetic: {item!r} is not JITTER-PATH[-INTENSITY]")
         out.append((parts[0], parts[1], parts[2] if len(parts) == 3 else "medium"))
     return out
 
@@ -756,6 +756,10 @@ def main(argv=None) -> int:
         real = sorted(a.data.glob("*.mp4"))
         if a.real:
             want = {s.strip() for s in a.real.split(",") if s.strip()}
+            missing = want - {r.name for r in real}
+            if missing:
+                print(f"error: --real: no clip {', '.join(sorted(missing))} in {a.data}", file=sys.stderr)
+                return 2
             real = [r for r in real if r.name in want]
         elif a.quick and real:
             real = [r for r in real if r.name == QUICK_REAL] or real[:1]
