@@ -81,7 +81,8 @@ def test_scene_measure_tells_textured_low_texture_and_dark():
     assert m.kind == "dark" and m.light < 20
     assert ladder("textured", ["klt", "sift", "direct"]) == ["klt", "direct", "sift"]
     assert ladder("low-texture", ["klt", "sift", "direct"]) == ["klt", "direct", "sift"]
-    assert direct_trust("textured") > direct_trust("low-texture") == direct_trust("dark")
+    assert direct_trust("textured") > direct_trust("low-texture") == direct_trust("dark") == direct_trust("blurred")
+    assert measure_scene(cv2.GaussianBlur(_gray(photo), (0, 0), 3.0)).kind == "blurred"
 
 
 def test_auto_uses_klt_on_texture_and_direct_where_keypoints_fail(sky):

@@ -12,8 +12,9 @@ the operating environment"; this channel does so per frame:
   what few corners a poor scene has), then direct alignment, then the
   rotation- and scale-invariant descriptors (SIFT, ORB, AKAZE, SuperPoint when
   its runtime is installed).  The scene sets how far direct alignment is
-  trusted (:func:`direct_trust`): an ECC correlation of 0.75 in textureless or
-  dark scenes, 0.9 in textured ones, where descriptors are the better judges.
+  trusted (:func:`direct_trust`): an ECC correlation of 0.75 in textureless,
+  dark or blurred scenes (where keypoints are scarce or smeared and ECC copes),
+  0.9 in sharp textured ones, where descriptors are the better judges.
 * **A check of every answer**: the chosen channel's correspondences must hold
   a consensus (:func:`consensus`: a similarity fitted by RANSAC keeps at least
   :data:`MIN_CONSENSUS` pairs and :data:`MIN_CONSENSUS_RATIO` of them; for
@@ -57,6 +58,10 @@ LOW_TEXTURE = 2.0
 #: Mean luma below which (with contrast under :data:`DARK_CONTRAST`) a scene is dark.
 DARK_LUMA = 30.0
 DARK_CONTRAST = 40.0
+#: Variance of the Laplacian (3x3-smoothed reduced copy) under which a
+#: textured scene counts as blurred (a photograph blurred by sigma 3 px at
+#: 400 px wide scores 10-25; sharp ones 100-260).
+BLURRED = 25.0
 #: Minimum-eigenvalue floor of a corner (grey levels squared per pixel, 3x3 block).
 CORNER_FLOOR = 40.0
 #: Consensus a channel's correspondences must reach to be used.
@@ -83,7 +88,7 @@ class SceneMeasure:
     """What :func:`measure_scene` found: ``texture`` (corners per 10 000 px),
     ``light`` (mean luma), ``contrast`` (p99 - p1 grey levels), ``sharpness``
     (variance of the Laplacian) and the resulting ``kind`` (``textured``,
-    ``low-texture`` or ``dark``)."""
+    ``blurred``, ``low-texture`` or ``dark``)."""
 
     texture: float
     light: float
@@ -111,6 +116,8 @@ def measure_scene(gray: np.ndarray) -> SceneMeasure:
         kind = "dark"
     elif texture < LOW_TEXTURE:
         kind = "low-texture"
+    elif sharp < BLURRED:
+        kind = "blurred"
     else:
         kind = "textured"
     return SceneMeasure(texture, light, contrast, sharp, kind)
