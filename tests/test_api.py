@@ -67,7 +67,7 @@ def test_rerender_with_other_smoother_changes_output_without_reanalysis(shaky_cl
     src = shaky_clip_lossless["shaky"]
     log = tmp_path / "t.jsonl"
     r1 = stabilize(src, tmp_path / "a.mkv", codec="ffv1", transforms=log)
-    r2 = stabilize(src, tmp_path / "b.mkv", codec="ffv1", from_transforms=log, smoother="lock")
+    r2 = stabilize(src, tmp_path / "b.mkv", codec="ffv1", from_transforms=log, smoother="lock", border="black")
     np.testing.assert_allclose(np.stack([r.motion for r in r1.reports]), np.stack([r.motion for r in r2.reports]))
     assert not np.allclose(r1.plan.correction, r2.plan.correction)
     # lock = compensate straight back to frame 0
@@ -138,7 +138,7 @@ def test_one_pass_equals_two_pass(shaky_clip_lossless, tmp_path):
     from steadyframe.config import build_config
     from steadyframe.engine import one_pass_lookahead, plan_clip
 
-    cfg = build_config(radius=8)
+    cfg = build_config(radius=8, border="black")
     assert one_pass_lookahead(cfg) == 8
     res = stabilize(shaky_clip_lossless["shaky"], tmp_path / "a.mkv", config=cfg)
     assert res.summary["passes"] == 1

@@ -3,11 +3,14 @@
 ``tests/data/engine_golden.npz`` holds, for one deterministic synthetic clip
 (40 frames, 480x270, high vibration on a pan), the inter-frame motions and the
 corrections that the previous implementation (three separate loops: offline
-two-pass, offline one-pass and live) produced for the default settings,
-``border=crop``, ``border=adaptive``, ``smoother=kalman``, an explicit
-lookahead, the ``uav`` preset and the live stabilizer.  Feeding the same motions
-to the one engine must give the same corrections, within 0.01 px anywhere in
-the frame.
+two-pass, offline one-pass and live) produced for the black border with the
+default smoother, ``smoother=kalman``, an explicit lookahead and the live
+stabilizer, and for ``border=crop``, ``border=adaptive`` and the ``uav``
+preset.  Feeding the same motions to the one engine must give the same
+corrections, within 0.01 px anywhere in the frame.  The crop policies have
+changed on purpose (the least zoom the path needs, the path eased to fit it,
+instead of the zoom of the worst frame): for them the test pins the fix, no
+border in any frame at no more zoom than before.
 """
 
 from __future__ import annotations
@@ -25,13 +28,15 @@ GOLDEN = np.load(Path(__file__).parent / "data" / "engine_golden.npz")
 SIZE = tuple(int(v) for v in GOLDEN["size"])
 
 RUNS = {
-    "default": dict(preset="default"),
+    "default": dict(preset="default", border="black"),
+    "kalman": dict(preset="default", smoother="kalman", border="black"),
+    "lookahead5": dict(preset="default", lookahead=5, radius=10, border="black"),
+    "live": dict(preset="realtime", lookahead=3),
+}
+CROPPED = {
     "crop": dict(preset="default", border="crop"),
     "adaptive": dict(preset="default", border="adaptive"),
-    "kalman": dict(preset="default", smoother="kalman"),
-    "lookahead5": dict(preset="default", lookahead=5, radius=10),
-    "uav": dict(preset="uav"),
-    "live": dict(preset="realtime", lookahead=3),
+    "uav": dict(preset="uav", border="crop"),
 }
 
 
@@ -42,14 +47,15 @@ def _corner_error(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(pa[:, :2] / pa[:, 2:] - pb[:, :2] / pb[:, 2:]).max())
 
 
-def _follow(cfg, motions, lookahead):
+def _follow(cfg, motions, lookahead, *, zoom=False):
     f = PathFollower(cfg, SIZE, lookahead)
     steps = f.push(None)
     for m in motions[1:]:
         steps += f.push(m)
     steps += f.flush()
     assert [s.index for s in steps] == list(range(len(motions)))
-    return np.stack([s.correction for s in steps])
+    W = np.stack([s.correction for s in steps])
+    return (W, np.array([s.zoom for s in steps])) if zoom else W
 
 
 @pytest.mark.parametrize("name", list(RUNS))
@@ -69,9 +75,40 @@ def test_engine_reproduces_previous_corrections(name):
     assert _corner_error(got, want) < 0.01, name
 
 
+@pytest.mark.parametrize("name", list(CROPPED))
+def test_crop_policies_show_no_border_at_no_more_zoom_than_before(name):
+    opts = dict(CROPPED[name])
+    cfg = build_config(opts.pop("preset"), **opts)
+    motions = GOLDEN[f"{name}_motions"]
+    got, zoom = _follow(cfg, motions, None, zoom=True)
+    assert np.all(required_zoom(got, SIZE) <= 1.0 + 1e-6)
+    before = GOLDEN[f"{name}_zoom"]
+    if name == "adaptive":  # a zoom that follows the lightly smoothed path: within a hair of before
+        assert zoom.max() <= before.max() * 1.01 and np.abs(np.diff(zoom)).max() < 0.01
+    else:
+        assert zoom.max() <= before.max() + 1e-6, (zoom.max(), before.max())
+
+
+def test_crop_eases_the_path_only_where_the_zoom_cannot_cover_it():
+    """Where the smoothed path fits the least zoom, crop keeps it exactly (up to the zoom)."""
+    from steadyframe.warp import zoom_matrix
+
+    cfg_black = build_config(border="black")
+    cfg_crop = build_config(border="crop")
+    motions = GOLDEN["default_motions"]
+    black = _follow(cfg_black, motions, None)
+    crop, zooms = _follow(cfg_crop, motions, None, zoom=True)
+    z = zooms[0]
+    unzoomed = np.linalg.inv(zoom_matrix(z, SIZE))[None] @ crop
+    same = np.array([_corner_error(a[None], b[None]) < 1e-6 for a, b in zip(unzoomed, black)])
+    fits = required_zoom(black, SIZE) <= z
+    assert same[fits].all()
+    assert same.mean() > 0.5  # most of this clip fits the least zoom: the test is not vacuous
+
+
 def test_window_smoother_stream_equals_whole_clip_plan():
     """Offline, a lookahead of the smoother's lag gives exactly the whole-clip plan."""
-    cfg = build_config(radius=8)
+    cfg = build_config(radius=8, border="black")
     motions = GOLDEN["default_motions"]
     whole = _follow(cfg, motions, None)
     streamed = _follow(cfg, motions, one_pass_lookahead(cfg))
@@ -96,10 +133,9 @@ def _shaky_motions(n=120, amp=6.0, seed=1):
 @pytest.mark.parametrize("lookahead", [0, 3, 10])
 def test_crop_and_adaptive_keep_borders_out_with_a_bounded_lookahead(border, lookahead):
     cfg = build_config(border=border, max_zoom=3.0, lookahead=lookahead, radius=10)
-    W = _follow(cfg, _shaky_motions(), lookahead)
+    W, zoom = _follow(cfg, _shaky_motions(), lookahead, zoom=True)
     need = required_zoom(W, SIZE)
     assert np.all(need <= 1.0 + 1e-6), need.max()
-    zoom = np.array([np.sqrt(abs(np.linalg.det(w[:2, :2]))) for w in W])
     assert zoom.max() > 1.01  # the shake needed a zoom: the test is not vacuous
     if border == "crop":
         assert np.all(np.diff(zoom) >= -1e-6)  # a crop never zooms back out mid-clip

@@ -48,8 +48,9 @@ def test_example_smoother_is_an_option_and_a_cli_choice(triangle, shaky_clip_los
     args = build_parser().parse_args(["stabilize", "in.mp4", "out.mp4", "--smoother", "triangle"])
     assert args.smoother == "triangle"
     out = tmp_path / "o.mkv"
-    res = sf.stabilize(shaky_clip_lossless["shaky"], out, codec="ffv1", smoother="triangle", radius=8)
-    assert res.summary["passes"] == 1  # a window smoother: one decode
+    res = sf.stabilize(shaky_clip_lossless["shaky"], out, codec="ffv1", smoother="triangle", radius=8,
+                       border="black")
+    assert res.summary["passes"] == 1  # a window smoother and a border of lag 0: one decode
     before = residual_jitter_files(shaky_clip_lossless["shaky"], shaky_clip_lossless["ideal"]).rms_px
     after = residual_jitter_files(out, shaky_clip_lossless["ideal"]).rms_px
     assert after < 0.5 * before, (before, after)

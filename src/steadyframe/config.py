@@ -287,7 +287,7 @@ class RenderConfig:
     codec : {"h264", "ffv1", "mjpeg", "hevc"}
     """
 
-    border: str = "black"
+    border: str = "crop"
     max_zoom: float = 1.5
     codec: str = "h264"
     crf: int = 20

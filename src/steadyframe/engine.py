@@ -74,6 +74,15 @@ class PathStep:
     zoom: float
 
 
+def weak_radius(radius: int) -> int:
+    """Radius of the lightly smoothed path that crop policies fall back on: a fifth of the smoother's.
+
+    It removes shake faster than about ``radius / 2.5`` frames a cycle (vibration,
+    impacts, footsteps) while following slower sway, so it needs little zoom.
+    """
+    return max(1, int(radius) // 2)
+
+
 #: Crop of the ``l1`` path with a bounded lookahead when none is set (the whole clip is not known).
 STREAM_CROP = 0.9
 
@@ -183,6 +192,13 @@ class PathFollower:
                 self.size, crop=self._crop, dof=self._dof, lookahead=int(lookahead))
         else:
             self._stream = None if lookahead is None else self.smoother.stream(int(lookahead))
+        # a border policy that fits the path into its crop gets a lightly smoothed path beside it
+        self._weak = None
+        if getattr(self.border, "uses_weak_path", False) and not self._plans:
+            from .config import SmoothConfig
+
+            self._weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
+            self._weak_stream = None if lookahead is None else self._weak.stream(int(lookahead))
         self._zooms = None if lookahead is None else self.border.stream()
         self._C = np.eye(3)
         self._angle = 0.0
@@ -210,12 +226,15 @@ class PathFollower:
         if self._stream is None:
             self._params.append(p)
             return []
-        return self._steps(self._stream.push(p))
+        weak = self._weak_stream.push(p) if self._weak is not None else None
+        return self._steps(self._stream.push(p), weak)
 
     def flush(self) -> list[PathStep]:
         """End of the clip: the corrections of every frame still waiting."""
         if self._stream is not None:
-            return (self._planned if self._plans else self._steps)(self._stream.flush())
+            if self._plans:
+                return self._planned(self._stream.flush())
+            return self._steps(self._stream.flush(), self._weak_stream.flush() if self._weak is not None else None)
         if not self._waiting:
             return []
         C = np.stack([c for _, c in self._waiting])
@@ -225,11 +244,16 @@ class PathFollower:
             W = self.smoother.corrections(motions, self.size, crop=crop, dof=self._dof)
             self._motions.clear()
             S = np.linalg.inv(zoom_matrix(1.0 / crop, self.size)) @ W @ C
+            weak = None
         else:
-            S = from_params(self.smoother.smooth(np.stack(self._params)), self.size)
+            P = np.stack(self._params)
+            S = from_params(self.smoother.smooth(P), self.size)
             W, _ = clamp_corrections(corrections(C, S), self.size)
-        zoom = np.asarray(self.border.plan(W), dtype=np.float64)
-        W = self.border.apply(W, zoom)
+            weak = None
+            if self._weak is not None:
+                weak, _ = clamp_corrections(corrections(C, from_params(self._weak.smooth(P), self.size)), self.size)
+        W, zoom = self.border.plan(W, weak)
+        zoom = np.asarray(zoom, dtype=np.float64)
         if self._plans:
             zoom = zoom / crop
         steps = [PathStep(i, c, s, w, float(z)) for (i, c), s, w, z in zip(self._waiting, S, W, zoom)]
@@ -243,23 +267,26 @@ class PathFollower:
         for idx, W in ready:
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
-            zoom = float(self._zooms.step(W))  # the crop keeps borders out: a safety net only
-            if zoom != 1.0:
-                W = zoom_matrix(zoom, self.size) @ W
+            W, zoom = self._zooms.step(W)  # the crop keeps borders out: a safety net only
             out.append(PathStep(i, C, unzoom @ W @ C, W, zoom / self._crop))
         return out
 
-    def _steps(self, ready) -> list[PathStep]:
+    def _correction(self, ps, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        S = from_params(np.asarray(ps)[None], self.size)[0]
+        W = S @ np.linalg.inv(C)
+        return S, clamp_corrections(W / W[2, 2], self.size)[0][0]
+
+    def _steps(self, ready, weak=None) -> list[PathStep]:
         out = []
-        for idx, ps in ready:
+        for n, (idx, ps) in enumerate(ready):
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
-            S = from_params(np.asarray(ps)[None], self.size)[0]
-            W = S @ np.linalg.inv(C)
-            W = clamp_corrections(W / W[2, 2], self.size)[0][0]
-            zoom = float(self._zooms.step(W))
-            if zoom != 1.0:
-                W = zoom_matrix(zoom, self.size) @ W
+            S, W = self._correction(ps, C)
+            Ww = None
+            if weak is not None:
+                assert weak[n][0] == idx, (weak[n][0], idx)
+                Ww = self._correction(weak[n][1], C)[1]
+            W, zoom = self._zooms.step(W, Ww)
             out.append(PathStep(i, C, S, W, zoom))
         return out
 

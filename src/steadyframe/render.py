@@ -3,11 +3,12 @@
 A :class:`BorderPolicy` decides how the part of the output that a correction
 uncovers is dealt with: filled with a constant (``black``), by replicating or
 mirroring the edge (``replicate``, ``reflect``), or hidden by zooming in
-(``crop``: one zoom for the whole clip; ``adaptive``: a zoom that follows what
-each stretch of the path needs).  Every policy is registered in
+(``crop``: one zoom for the whole clip, the least that the path needs, the path
+eased back where even that would show a border; ``adaptive``: the same with a
+zoom that follows what each stretch of the path needs).  Every policy is registered in
 :data:`BORDERS` under its name and offers two ways to run:
 
-* :meth:`BorderPolicy.plan` -- per-frame zooms for a whole clip's corrections;
+* :meth:`BorderPolicy.plan` -- final corrections and zooms for a whole clip;
 * :meth:`BorderPolicy.stream` -- the same decision frame by frame, for runs
   with a bounded lookahead (one pass, live).
 
@@ -29,18 +30,18 @@ import numpy as np
 
 from ._registry import Registry
 from .types import OptionError
-from .warp import crop_zooms, required_zoom, warp_frame, warp_i420, zoom_matrix
+from .warp import required_zoom, warp_frame, warp_i420, zoom_matrix
 
-__all__ = ["BORDERS", "BorderPolicy", "ZoomStream", "Renderer", "make_border"]
+__all__ = ["BORDERS", "BorderPolicy", "ZoomStream", "Renderer", "make_border", "share_that_fits"]
 
 BORDERS: Registry = Registry("border policy")
 
 
 class ZoomStream:
-    """Frame-by-frame zoom of a policy: ``step(correction) -> zoom``, in frame order."""
+    """Frame-by-frame decision of a policy: ``step(correction) -> (correction, zoom)``, in frame order."""
 
-    def step(self, correction: np.ndarray) -> float:
-        return 1.0
+    def step(self, correction: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        return correction, 1.0
 
 
 @dataclass(frozen=True)
@@ -72,12 +73,16 @@ class BorderPolicy:
         """Whether the offline result needs every correction of the clip first."""
         return self.lag is None
 
-    def plan(self, corrections: np.ndarray) -> np.ndarray:
-        """Per-frame zoom (N,) for a whole clip's corrections (N, 3, 3)."""
-        return np.ones(len(np.asarray(corrections).reshape(-1, 3, 3)))
+    #: Wants a lightly smoothed path (``weak``) beside the smoothed one.
+    uses_weak_path: ClassVar[bool] = False
+
+    def plan(self, corrections: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Final corrections (N, 3, 3), zoom included, and the zoom (N,) of a whole clip."""
+        W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
+        return W, np.ones(len(W))
 
     def stream(self) -> ZoomStream:
-        """A :class:`ZoomStream` deciding the zoom of each correction as it comes."""
+        """A :class:`ZoomStream` deciding each correction's zoom as it comes."""
         return ZoomStream()
 
     def apply(self, corrections: np.ndarray, zooms) -> np.ndarray:
@@ -114,67 +119,142 @@ class ReflectBorder(BorderPolicy):
     warp_mode: ClassVar[str] = "reflect"
 
 
-class _RisingZoom(ZoomStream):
-    """Zoom that rises at once to what a frame needs and relaxes towards 1 slowly.
+# --- fitting a path into a crop -------------------------------------------------
 
-    The excess over 1 decays by ``exp(-1 / radius)`` per frame, so after a
-    shake the zoom eases out over about ``radius`` frames; ``hold`` keeps the
-    zoom from ever decreasing (a clip-wide crop seen one frame at a time).
+
+def _blend(strong: np.ndarray, weak: np.ndarray, share, size) -> np.ndarray:
+    """Corrections whose parameters are ``share`` of ``strong`` and ``1 - share`` of ``weak``."""
+    from .trajectory import from_params, to_params
+
+    a = np.broadcast_to(np.asarray(share, dtype=np.float64), (len(strong),))[:, None]
+    return from_params(a * to_params(strong, size) + (1.0 - a) * to_params(weak, size), size)
+
+
+def share_that_fits(strong: np.ndarray, weak: np.ndarray, zoom, size, *, steps: int = 12) -> np.ndarray:
+    """Largest share ``a`` in [0, 1] of the ``strong`` path (the rest from ``weak``) whose frames a zoom covers (N,).
+
+    ``weak`` is a lightly smoothed path, close to the camera's own: it removes
+    the shake but needs little zoom.  The share is found by bisection, to
+    within 2**-steps; 0 where even the weak path shows a border at ``zoom``.
+    """
+    Ws = np.asarray(strong, dtype=np.float64).reshape(-1, 3, 3)
+    Ww = np.asarray(weak, dtype=np.float64).reshape(-1, 3, 3)
+    z = np.broadcast_to(np.asarray(zoom, dtype=np.float64), (len(Ws),))
+    full = required_zoom(Ws, size) <= z
+    lo, hi = np.zeros(len(Ws)), np.ones(len(Ws))
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        ok = required_zoom(_blend(Ws, Ww, mid, size), size) <= z
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    return np.where(full, 1.0, lo)
+
+
+def _smooth_bound(values: np.ndarray, radius: int, *, below: bool) -> np.ndarray:
+    """A smooth curve never above (``below``) or never below the per-frame values.
+
+    Running minimum (maximum) over ``+- radius`` frames, then a Gaussian of
+    sigma ``radius / 2`` truncated at ``+- radius``: every average it takes is
+    of values no larger (smaller) than the frame's own.
+    """
+    from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
+
+    r = int(radius)
+    if r <= 0 or len(values) < 2:
+        return values.copy()
+    run = (minimum_filter1d if below else maximum_filter1d)(values, 2 * r + 1, mode="nearest")
+    k = np.arange(-r, r + 1, dtype=np.float64)
+    wts = np.exp(-0.5 * (k / (r / 2.0)) ** 2)
+    out = correlate1d(run, wts / wts.sum(), mode="nearest")
+    return np.minimum(out, values) if below else np.maximum(out, values)
+
+
+class _FitStream(ZoomStream):
+    """Bounded-lookahead form of :class:`CropBorder`/:class:`AdaptiveBorder`.
+
+    The zoom rises at once to what the weak path needs (never above
+    ``max_zoom``) and, for ``adaptive``, eases back out over about ``radius``
+    frames; the share of the strong path drops at once when a frame needs it
+    and recovers over about ``radius`` frames.
     """
 
-    def __init__(self, policy: BorderPolicy, *, hold: bool):
+    def __init__(self, policy: "CropBorder", *, hold: bool):
         self._size = policy.size
         self._max = policy.max_zoom
         self._decay = 1.0 if hold else math.exp(-1.0 / max(1, policy.radius))
+        self._rise = 1.0 / max(1, policy.radius)
         self._zoom = 1.0
+        self._share = 1.0
 
-    def step(self, correction: np.ndarray) -> float:
-        need = float(required_zoom(np.asarray(correction)[None], self._size)[0])
-        relaxed = 1.0 + self._decay * (self._zoom - 1.0)
-        self._zoom = min(self._max, max(need, relaxed, 1.0))
-        return self._zoom
+    def step(self, correction: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        Ws = np.asarray(correction, dtype=np.float64)[None]
+        Ww = Ws if weak is None else np.asarray(weak, dtype=np.float64)[None]
+        need = float(min(self._max, required_zoom(Ww, self._size)[0]))
+        self._zoom = max(need, 1.0 + self._decay * (self._zoom - 1.0), 1.0)
+        fits = float(share_that_fits(Ws, Ww, self._zoom, self._size)[0])
+        self._share = min(fits, self._share + self._rise)
+        out = zoom_matrix(self._zoom, self._size) @ _blend(Ws, Ww, self._share, self._size)[0]
+        return out, self._zoom
 
 
 @BORDERS.register("crop")
 @dataclass(frozen=True)
 class CropBorder(BorderPolicy):
-    """One zoom for the whole clip, the least that keeps every border out.
+    """No border in any frame, at one zoom for the whole clip: the least that the path needs.
 
-    With a bounded lookahead the zoom is the largest need seen so far: it only
-    ever grows, so no border shows after the frame that first needs it.
+    Two paths come in: the smoothed one, and a lightly smoothed one that
+    removes the shake but follows the camera closely (``weak``).  The zoom is
+    the least that covers every frame of the weak path (at most
+    ``max_zoom``); each frame then takes the largest share of the smoothed
+    path that the zoom still covers, the share varying smoothly over about
+    ``radius`` frames.  So the output keeps as much of the field of view as
+    the shake allows, is as steady as the smoother makes it wherever that
+    fits, and never shows a border (unless even the weak path needs more than
+    ``max_zoom``).
     """
 
     name: ClassVar[str] = "crop"
     warp_mode: ClassVar[str] = "replicate"  # a safety net against sub-pixel slivers
     lag: ClassVar[int | None] = None
+    #: Wants the lightly smoothed path beside the smoothed one.
+    uses_weak_path: ClassVar[bool] = True
 
-    def plan(self, corrections: np.ndarray) -> np.ndarray:
-        return crop_zooms(corrections, self.size, mode="crop", max_zoom=self.max_zoom)
+    def _zoom_plan(self, strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
+        need = min(float(np.max(required_zoom(weak, self.size), initial=1.0)),
+                   float(np.max(required_zoom(strong, self.size), initial=1.0)))
+        return np.full(len(weak), float(np.clip(need, 1.0, self.max_zoom)))
+
+    def plan(self, corrections: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
+        if len(W) == 0:
+            return W, np.zeros(0)
+        Ww = W if weak is None else np.asarray(weak, dtype=np.float64).reshape(-1, 3, 3)
+        zoom = self._zoom_plan(W, Ww)
+        share = _smooth_bound(share_that_fits(W, Ww, zoom, self.size), self.radius, below=True)
+        return self.apply(_blend(W, Ww, share, self.size), zoom), zoom
 
     def stream(self) -> ZoomStream:
-        return _RisingZoom(self, hold=True)
+        return _FitStream(self, hold=True)
 
 
 @BORDERS.register("adaptive")
 @dataclass(frozen=True)
-class AdaptiveBorder(BorderPolicy):
-    """A zoom that varies smoothly with what each stretch of the path needs.
+class AdaptiveBorder(CropBorder):
+    """As ``crop``, with a zoom that follows what each stretch of the path needs.
 
-    Offline the zoom anticipates each need (a running maximum over
-    ``+- radius`` frames, smoothed); with a bounded lookahead it rises at
-    once and eases out over about ``radius`` frames.
+    The zoom is a smooth curve (running maximum over ``+- radius`` frames,
+    Gaussian-smoothed: it never breathes faster than the path) above what the
+    weak path needs, at most ``max_zoom``.
     """
 
     name: ClassVar[str] = "adaptive"
-    warp_mode: ClassVar[str] = "replicate"
-    lag: ClassVar[int | None] = None
 
-    def plan(self, corrections: np.ndarray) -> np.ndarray:
-        return crop_zooms(corrections, self.size, mode="adaptive", max_zoom=self.max_zoom,
-                          radius=max(1, self.radius))
+    def _zoom_plan(self, strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
+        need = np.clip(required_zoom(weak, self.size), 1.0, self.max_zoom)
+        return np.minimum(_smooth_bound(need, max(1, self.radius), below=False), self.max_zoom)
 
     def stream(self) -> ZoomStream:
-        return _RisingZoom(self, hold=False)
+        return _FitStream(self, hold=False)
 
 
 def make_border(name: str, size: tuple[int, int], *, max_zoom: float = 1.5, radius: int = 15) -> BorderPolicy:

@@ -102,7 +102,7 @@ def update_to_correction(v: np.ndarray, size, crop: float) -> np.ndarray:
 
 
 def _solve(motions: np.ndarray, size, crop: float, dof: str, fixed: np.ndarray | None,
-           weights=WEIGHTS, max_zoom_change: float = 0.1, max_angle: float = np.deg2rad(8.0)) -> np.ndarray:
+           weights=WEIGHTS, max_zoom_change: float = 0.02, max_angle: float = np.deg2rad(8.0)) -> np.ndarray:
     """Update parameters v (n, 6) of one window of n = len(motions) + 1 frames."""
     import scipy.sparse as sp  # imported here: scipy.optimize is slow to import
     from scipy.optimize import linprog

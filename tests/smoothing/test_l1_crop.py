@@ -1,0 +1,90 @@
+"""The L1-optimal path under the crop constraint: the window stays inside every frame, the shake goes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from steadyframe.config import build_config
+from steadyframe.engine import plan_clip
+from steadyframe.smoothing.l1_crop import CropPathStream, crop_constrained_path
+from steadyframe.warp import required_zoom, zoom_matrix
+
+SIZE = (320, 180)
+
+
+def _motions(n=120, pan=1.0, amp=3.0, seed=2, rot=0.3):
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(1, n):
+        m = np.eye(3)
+        th = np.deg2rad(rot * np.sin(0.9 * i) + rng.normal(0, 0.05))
+        m[:2, :2] = [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
+        m[0, 2] = pan + amp * np.sin(2.1 * i) + rng.normal(0, 0.3)
+        m[1, 2] = amp * np.cos(1.7 * i) + rng.normal(0, 0.3)
+        out.append(m)
+    return np.stack(out)
+
+
+def _output_centre_track(W, motions):
+    """Where the content at frame 0's centre appears in each output frame."""
+    from steadyframe.trajectory import accumulate
+
+    C = accumulate(motions)
+    c = np.array([(SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2, 1.0])
+    p = np.einsum("nij,njk,k->ni", W, C, c)
+    return p[:, :2] / p[:, 2:]
+
+
+@pytest.mark.parametrize("dof", ["similarity", "affine", "translation"])
+def test_crop_window_inside_every_frame_and_shake_removed(dof):
+    m = _motions()
+    W = crop_constrained_path(m, SIZE, 0.85, dof=dof, window=50, overlap=15)
+    assert W.shape == (len(m) + 1, 3, 3)
+    assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6)  # every corner of every frame inside
+    track = _output_centre_track(W, m)
+    raw = _output_centre_track(np.tile(np.eye(3), (len(W), 1, 1)), m)
+    d2_out = np.abs(np.diff(track, 2, axis=0)).sum()
+    d2_raw = np.abs(np.diff(raw, 2, axis=0)).sum()
+    assert d2_out < 0.1 * d2_raw, (d2_out, d2_raw)
+
+
+def test_model_predictive_stream_keeps_the_window_inside_with_its_latency():
+    m = _motions(90)
+    st = CropPathStream(SIZE, 0.85, lookahead=8)
+    out = st.push(None)
+    for i, mi in enumerate(m, start=1):
+        got = st.push(mi)
+        assert [j for j, _ in got] == ([i - 8] if i >= 8 else [])
+        out += got
+    out += st.flush()
+    assert [j for j, _ in out] == list(range(len(m) + 1))
+    W = np.stack([w for _, w in out])
+    assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6)
+    track = _output_centre_track(W, m)
+    raw = _output_centre_track(np.tile(np.eye(3), (len(W), 1, 1)), m)
+    assert np.abs(np.diff(track, 2, axis=0)).sum() < 0.25 * np.abs(np.diff(raw, 2, axis=0)).sum()
+
+
+def test_a_steady_pan_comes_out_as_a_steady_pan():
+    m = _motions(100, pan=2.0, amp=0.0, rot=0.0)
+    m[:, :2, 2] = [2.0, 0.0]  # exactly 2 px/frame, nothing else
+    W = crop_constrained_path(m, SIZE, 0.9, window=100)
+    v = np.diff(_output_centre_track(W, m), axis=0)
+    # constant velocity inside (it may spend the crop margin to pan a little slower than the camera)
+    assert np.abs(v[5:-5] - np.median(v, axis=0)).max() < 0.01
+    assert 1.5 < np.median(v[:, 0]) <= 2.0 + 1e-6
+
+
+def test_engine_runs_l1_with_a_fixed_or_automatic_crop_offline_and_live():
+    m = _motions(80)
+    for opts in (dict(crop_ratio=0.9), dict(), dict(lookahead=6)):
+        plan = plan_clip(m, SIZE, build_config(smoother="l1", border="black", **opts))
+        assert np.all(required_zoom(plan.correction, SIZE) <= 1.0 + 1e-6)
+        assert plan.zoom.min() > 1.0
+    fixed = plan_clip(m, SIZE, build_config(smoother="l1", crop_ratio=0.9, border="black"))
+    np.testing.assert_allclose(fixed.zoom, 1 / 0.9)
+    # the corrections are the crop zoom composed with an update transform of scale ~1
+    inner = np.linalg.inv(zoom_matrix(1 / 0.9, SIZE))[None] @ fixed.correction
+    scale = np.sqrt(np.abs(np.linalg.det(inner[:, :2, :2])))
+    assert np.all(np.abs(scale - 1) <= 0.021)
