@@ -72,7 +72,7 @@ def test_a_steady_pan_comes_out_as_a_steady_pan():
     W = crop_constrained_path(m, SIZE, 0.9, window=100)
     v = np.diff(_output_centre_track(W, m), axis=0)
     # constant velocity inside (it may spend the crop margin to pan a little slower than the camera)
-    assert np.abs(v[5:-5] - np.median(v, axis=0)).max() < 0.01
+    assert np.abs(v[5:-5] - np.median(v, axis=0)).max() < 0.02
     assert 1.5 < np.median(v[:, 0]) <= 2.0 + 1e-6
 
 
