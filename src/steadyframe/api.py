@@ -249,7 +249,7 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
     from .viz import four_panel
 
     w, h = size
-    renderer = Renderer(make_border(cfg.render.border, size))
+    renderer = Renderer(make_border(cfg.render.border, size), interpolation=cfg.render.interpolation)
     sink_kw = dict(width=w, height=h, fps=meta["fps"], time_base=meta["time_base"], codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset)
     audio_from = str(source.path) if meta["audio"] else None

@@ -258,12 +258,19 @@ class SmoothConfig:
         output is zoomed by its inverse); 0 chooses it (offline: the least
         crop that a Gaussian path of half the radius needs; with a lookahead:
         0.9).
+    max_shift, max_angle : float
+        The largest correction applied: a shift of ``max_shift`` times the
+        frame diagonal (a fraction, or pixels when > 1) and a rotation of
+        ``max_angle`` degrees; larger ones mean the path estimate went wrong
+        and are scaled back.
     """
 
     method: str = "gaussian"
     radius: int = 30
     lookahead: int | None = None
     crop_ratio: float = 0.0
+    max_shift: float = 0.25
+    max_angle: float = 15.0
 
     def __post_init__(self):
         _check(0 <= self.radius <= 10_000, f"smoothing radius must be 0..10000 frames, got {self.radius}")
@@ -272,6 +279,10 @@ class SmoothConfig:
         _check(isinstance(self.crop_ratio, (int, float)) and not isinstance(self.crop_ratio, bool)
                and (self.crop_ratio == 0 or 0.3 <= self.crop_ratio <= 1.0),
                f"crop ratio must be 0 (automatic) or in [0.3, 1], got {self.crop_ratio!r}")
+        _check(isinstance(self.max_shift, (int, float)) and 0 < self.max_shift <= 100_000,
+               f"max shift must be > 0 (fraction of the diagonal, or pixels when > 1), got {self.max_shift!r}")
+        _check(isinstance(self.max_angle, (int, float)) and 0 < self.max_angle <= 90,
+               f"max angle must be in (0, 90] degrees, got {self.max_angle!r}")
 
 
 @dataclass(frozen=True)
@@ -284,11 +295,17 @@ class RenderConfig:
         ever), ``adaptive`` (a zoom that follows the path) ...
     max_zoom : float
         Upper bound of the crop zoom (1.0 = none).
+    extra_zoom : float
+        A further zoom in percent on top of the border policy's (negative
+        zooms out), as vid.stab's ``zoom``.
+    interpolation : {"nearest", "linear", "cubic"}
     codec : {"h264", "ffv1", "mjpeg", "hevc"}
     """
 
     border: str = "crop"
     max_zoom: float = 1.5
+    extra_zoom: float = 0.0
+    interpolation: str = "linear"
     codec: str = "h264"
     crf: int = 20
     preset: str = "veryfast"
@@ -299,6 +316,9 @@ class RenderConfig:
 
         BORDERS.get(self.border)
         _check(1.0 <= self.max_zoom <= 4.0, f"max zoom must be in [1, 4], got {self.max_zoom}")
+        _check(isinstance(self.extra_zoom, (int, float)) and -50 <= self.extra_zoom <= 300,
+               f"extra zoom must be in [-50, 300] percent, got {self.extra_zoom!r}")
+        _one_of(self.interpolation, {"nearest", "linear", "cubic"}, "interpolation")
         _one_of(self.codec, {"h264", "ffv1", "mjpeg", "hevc"}, "codec")
         _check(0 <= self.crf <= 51, f"crf must be 0..51, got {self.crf}")
 
@@ -415,7 +435,12 @@ OPTIONS: dict[str, Option] = {
                         metavar="FRAMES", shown_default="the whole clip"),
     "crop_ratio": Option("smooth", "crop_ratio", "l1 path: keep this fraction of each side of the frame",
                          shown_default="automatic, the least crop the path needs"),
+    "max_shift": Option("smooth", "max_shift", "largest correction shift, fraction of the frame diagonal "
+                        "(pixels when > 1)"),
+    "max_angle": Option("smooth", "max_angle", "largest correction rotation", metavar="DEG"),
     "border": Option("render", "border", "border policy", "border"),
+    "extra_zoom": Option("render", "extra_zoom", "further zoom on top of the border policy's", metavar="PERCENT"),
+    "interpolation": Option("render", "interpolation", "interpolation of the warp", ("nearest", "linear", "cubic")),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
     "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),

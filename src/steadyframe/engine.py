@@ -176,6 +176,10 @@ class PathFollower:
     def __init__(self, cfg: Config, size: tuple[int, int], lookahead: int | None):
         self.size = (int(size[0]), int(size[1]))
         self.lookahead = lookahead
+        diag = float(np.hypot(*self.size))
+        ms = cfg.smooth.max_shift
+        self._clamp = dict(max_shift=ms / diag if ms > 1 else ms, max_angle_deg=cfg.smooth.max_angle)
+        self._extra = zoom_matrix(1.0 + cfg.render.extra_zoom / 100.0, self.size) if cfg.render.extra_zoom else None
         self.smoother = make_smoother(cfg.smooth)
         self.border: BorderPolicy = make_border(cfg.render.border, self.size, max_zoom=cfg.render.max_zoom,
                                                 radius=max(1, cfg.smooth.radius))
@@ -248,14 +252,18 @@ class PathFollower:
         else:
             P = np.stack(self._params)
             S = from_params(self.smoother.smooth(P), self.size)
-            W, _ = clamp_corrections(corrections(C, S), self.size)
+            W, _ = clamp_corrections(corrections(C, S), self.size, **self._clamp)
             weak = None
             if self._weak is not None:
-                weak, _ = clamp_corrections(corrections(C, from_params(self._weak.smooth(P), self.size)), self.size)
+                weak, _ = clamp_corrections(corrections(C, from_params(self._weak.smooth(P), self.size)), self.size,
+                                            **self._clamp)
         W, zoom = self.border.plan(W, weak)
         zoom = np.asarray(zoom, dtype=np.float64)
         if self._plans:
             zoom = zoom / crop
+        if self._extra is not None:
+            W = self._extra[None] @ W
+            zoom = zoom * self._extra[0, 0]
         steps = [PathStep(i, c, s, w, float(z)) for (i, c), s, w, z in zip(self._waiting, S, W, zoom)]
         self._waiting.clear()
         self._params.clear()
@@ -267,14 +275,19 @@ class PathFollower:
         for idx, W in ready:
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
-            W, zoom = self._zooms.step(W)  # the crop keeps borders out: a safety net only
+            W, zoom = self._extended(*self._zooms.step(W))  # the crop keeps borders out: a safety net only
             out.append(PathStep(i, C, unzoom @ W @ C, W, zoom / self._crop))
         return out
+
+    def _extended(self, W: np.ndarray, zoom: float) -> tuple[np.ndarray, float]:
+        if self._extra is None:
+            return W, zoom
+        return self._extra @ W, zoom * float(self._extra[0, 0])
 
     def _correction(self, ps, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         S = from_params(np.asarray(ps)[None], self.size)[0]
         W = S @ np.linalg.inv(C)
-        return S, clamp_corrections(W / W[2, 2], self.size)[0][0]
+        return S, clamp_corrections(W / W[2, 2], self.size, **self._clamp)[0][0]
 
     def _steps(self, ready, weak=None) -> list[PathStep]:
         out = []
@@ -286,7 +299,7 @@ class PathFollower:
             if weak is not None:
                 assert weak[n][0] == idx, (weak[n][0], idx)
                 Ww = self._correction(weak[n][1], C)[1]
-            W, zoom = self._zooms.step(W, Ww)
+            W, zoom = self._extended(*self._zooms.step(W, Ww))
             out.append(PathStep(i, C, S, W, zoom))
         return out
 
@@ -381,7 +394,7 @@ class Stabilizer:
         self.size = (w, h)
         self._analyzer = MotionAnalyzer(self.cfg, w, h)
         self._follower = PathFollower(self.cfg, self.size, self.lookahead)
-        self._renderer = Renderer(self._follower.border)
+        self._renderer = Renderer(self._follower.border, interpolation=self.cfg.render.interpolation)
 
     def prepare(self, frame: np.ndarray) -> np.ndarray:
         """Analysis frame of ``frame`` (stateless; for preparing frames in another thread)."""

@@ -269,17 +269,19 @@ class Renderer:
     I420 planes, as :class:`steadyframe.io.Frame`) or a BGR array.
     """
 
-    def __init__(self, policy: BorderPolicy):
+    def __init__(self, policy: BorderPolicy, *, interpolation: str = "linear"):
         self.policy = policy
+        self.interpolation = interpolation
         self.mode = policy.warp_mode
         if self.mode not in ("black", "replicate", "reflect"):
             raise OptionError(f"border policy {policy.name!r} has no warp mode {self.mode!r}")
 
     def render(self, frame, correction: np.ndarray, *, planes: bool = False) -> tuple[np.ndarray, bool]:
         """``(picture, is_planes)``: I420 planes when ``planes`` and the frame has them, else BGR."""
+        kw = dict(interpolation=self.interpolation)
         if isinstance(frame, np.ndarray):
-            return warp_frame(frame, correction, self.mode), False
+            return warp_frame(frame, correction, self.mode, **kw), False
         yuv = getattr(frame, "yuv", None)
         if planes and yuv is not None:
-            return warp_i420(yuv, correction, self.mode), True
-        return warp_frame(frame.image, correction, self.mode), False
+            return warp_i420(yuv, correction, self.mode, **kw), True
+        return warp_frame(frame.image, correction, self.mode, **kw), False

@@ -41,11 +41,16 @@ def _border(border: str) -> int:
         raise OptionError(f"unknown border policy {border!r}; choose one of: {', '.join(BORDERS)}") from None
 
 
+#: Interpolations of the warp by name.
+INTERPOLATIONS = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
+
+
 def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None, *,
-               fill: float = 0) -> np.ndarray:
+               fill: float = 0, interpolation: str = "linear") -> np.ndarray:
     """``frame`` resampled so that input pixel ``x`` lands on output ``matrix @ x``.
 
-    Bilinear interpolation; the output has the input's size and dtype; ``fill``
+    Bilinear interpolation (``interpolation``: ``nearest``, ``linear`` or
+    ``cubic``); the output has the input's size and dtype; ``fill``
     is the value of uncovered pixels with ``border="black"``.
     ``cv2.warpAffine`` is used when the matrix's last row is ``[0, 0, 1]``
     (up to a common factor), ``cv2.warpPerspective`` otherwise.  ``out``, when
@@ -68,7 +73,12 @@ def warp_frame(frame: np.ndarray, matrix, border: str = "black", out: np.ndarray
         # pad by the margin the warp actually reaches, then warp with replicate.
         frame, M = _reflect_pad(frame, M)
         mode = cv2.BORDER_REPLICATE
-    kw = dict(flags=cv2.INTER_LINEAR, borderMode=mode, borderValue=fill)
+    try:
+        flags = INTERPOLATIONS[interpolation]
+    except KeyError:
+        raise OptionError(f"unknown interpolation {interpolation!r}; choose one of: "
+                          f"{', '.join(INTERPOLATIONS)}") from None
+    kw = dict(flags=flags, borderMode=mode, borderValue=fill)
     scale = max(abs(M[2, 0]), abs(M[2, 1]))
     if scale <= 1e-12 * max(1.0, abs(M[2, 2])) and M[2, 2] != 0:
         res = cv2.warpAffine(frame, M[:2] / M[2, 2], (w, h), dst=out, **kw)
@@ -102,7 +112,8 @@ def chroma_matrix(matrix) -> np.ndarray:
     return A_inv @ M @ A
 
 
-def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None) -> np.ndarray:
+def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | None = None, *,
+              interpolation: str = "linear") -> np.ndarray:
     """Packed I420 planes ``(H * 3 // 2, W)`` warped as :func:`warp_frame` warps BGR.
 
     Luma is warped by ``matrix`` and each chroma plane by
@@ -117,7 +128,7 @@ def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | 
         out = np.empty_like(yuv)
     elif out.shape != yuv.shape or out.dtype != yuv.dtype or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous {yuv.shape} {yuv.dtype} array, got {out.shape} {out.dtype}")
-    warp_frame(yuv[:h], matrix, border, out[:h], fill=16)
+    warp_frame(yuv[:h], matrix, border, out[:h], fill=16, interpolation=interpolation)
     Mc = chroma_matrix(matrix)
     src_flat = np.ascontiguousarray(yuv).reshape(-1)
     dst_flat = out.reshape(-1)  # a view: ``out`` is C-contiguous (empty_like, or checked below)
@@ -125,7 +136,8 @@ def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | 
     for k in range(2):
         lo = h * w + k * n
         plane = src_flat[lo:lo + n].reshape(h // 2, w // 2)
-        warp_frame(plane, Mc, border, dst_flat[lo:lo + n].reshape(h // 2, w // 2), fill=128)
+        warp_frame(plane, Mc, border, dst_flat[lo:lo + n].reshape(h // 2, w // 2), fill=128,
+                   interpolation=interpolation)
     return out
 
 
