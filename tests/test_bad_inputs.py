@@ -271,12 +271,7 @@ STABILIZE = {
 }
 
 #: Cases that fail today because of code outside this suite's reach (see the reasons).
-KNOWN = {
-    "plot_extension": "api.stabilize checks side outputs only for an existing folder: the video is written "
-                      "first and the plot then fails (check_outputs is not yet called up front)",
-    "transforms_extension": "api.stabilize does not check the transforms log's extension up front",
-    "plot_same_as_transforms": "api.stabilize does not check side outputs against each other up front",
-}
+KNOWN: dict[str, str] = {}
 
 EVALUATE = {
     "missing": Case(E("missing"), "error", ("no_such_file.mp4",), writes=(), precreate=()),
@@ -448,8 +443,6 @@ def _clip_with_audio(path: Path, frames) -> Path:
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes")
-@pytest.mark.xfail(strict=False, reason="api.stabilize passes the source's path as audio_from; a pipe cannot be "
-                                        "opened again, so its audio is left out (pass the opened source instead)")
 def test_named_pipe_source_keeps_its_audio(corpus, tmp_path, capfd):
     clip = _clip_with_audio(tmp_path / "a.mkv", read_frames(corpus["good"]))
     fifo = tmp_path / "in.pipe"
@@ -466,8 +459,6 @@ def test_named_pipe_source_keeps_its_audio(corpus, tmp_path, capfd):
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes")
-@pytest.mark.xfail(strict=False, reason="api.stabilize opens the source a second time for a two-pass run "
-                                        "(crop border); a pipe cannot be re-opened, so it waits for a writer")
 def test_named_pipe_with_two_pass_settings(corpus, tmp_path):
     fifo = tmp_path / "in.pipe"
     os.mkfifo(fifo)
@@ -618,9 +609,7 @@ def _serve_once(data: bytes):
 
 @pytest.mark.parametrize("extra", [
     pytest.param([], id="one-pass"),
-    pytest.param(["--border", "crop"], id="two-pass", marks=pytest.mark.xfail(
-        strict=False, reason="api.stabilize opens the source again for a two-pass run; "
-                             "a single-client HTTP server refuses the second connection")),
+    pytest.param(["--border", "crop"], id="two-pass"),
 ])
 def test_http_source_is_opened_once(corpus, tmp_path, capfd, extra):
     url, t, served = _serve_once(corpus["good_mkv"].read_bytes())

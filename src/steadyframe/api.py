@@ -13,13 +13,13 @@ import cv2
 from ._threads import prefetch
 from .analysis import MotionAnalyzer
 from .config import Config, build_config
-from .engine import PathPlan, PathStep, Stabilizer, check_config, one_pass_lookahead, plan_clip
-from .io import VideoSink, check_output_path, open_source
+from .engine import PathPlan, PathStep, Stabilizer, check_config, one_pass_lookahead, plan_clip, stream_lookahead
+from .io import VideoSink, atomic_path, check_outputs, open_source
 from .render import Renderer, make_border
 from .sinks import ThreadedVideo
 from .summary import make_log, summarize
 from .transforms_log import read_log, write_log
-from .types import FrameReport, InputError, OutputError
+from .types import FrameReport, InputError, OptionError
 
 __all__ = ["stabilize", "RunResult", "Stabilizer"]
 
@@ -53,16 +53,6 @@ class RunResult:
     plan: PathPlan
     outputs: dict[str, str] = field(default_factory=dict)
     config: Config | None = None
-
-
-def _check_side_output(path, src, what: str) -> None:
-    if path is None:
-        return
-    p = Path(path)
-    if not p.parent.exists() or not os.access(p.parent, os.W_OK):
-        raise OutputError(f"cannot write {what} {p}: directory {p.parent} does not exist or is not writable")
-    if Path(src).exists() and p.exists() and os.path.samefile(p, src):
-        raise OutputError(f"{what} {p} is the input file")
 
 
 def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "default",
@@ -119,16 +109,17 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     cfg = config if config is not None else build_config(preset, **options)
     check_config(cfg)
     progress = progress or _no_progress
-    check_output_path(dst, src, codec=cfg.render.codec)
-    for p, what in ((transforms, "transforms log"), (panels, "panels video"), (plot, "plot")):
-        _check_side_output(p, src, what)
-    for p in (transforms, panels, plot):
-        if p is not None and Path(p).resolve() == Path(dst).resolve():
-            raise OutputError(f"{p} is given as two different outputs")
+    check_outputs([src, from_transforms], {"video": dst, "transforms": transforms, "panels": panels, "plot": plot},
+                  codec=cfg.render.codec)
     t0 = time.perf_counter()
     lookahead = None if from_transforms is not None else one_pass_lookahead(cfg)
     meters = _meters() if measure else None
     with open_source(src) as source:
+        if lookahead is None and not source.rereadable:
+            if from_transforms is not None:
+                raise OptionError(f"{src} can be read only once: --from-transforms needs a file to read again")
+            # a pipe, device or stream is read once: follow the path with a bounded lookahead instead
+            lookahead = stream_lookahead(cfg)
         size = (source.width, source.height)
         info = {"source": str(src), "width": size[0], "height": size[1], "fps": source.fps,
                 "frames": source.frame_count}
@@ -179,8 +170,10 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     if plot is not None:
         from .viz import plot_trajectory
 
-        plot_trajectory(plan.trajectory, plan.smoothed, size, plot, fps=meta["fps"],
-                        title=f"{Path(src).name}: raw vs smoothed ({cfg.smooth.method}, radius {cfg.smooth.radius})")
+        with atomic_path(plot, "plot") as tmp:
+            plot_trajectory(plan.trajectory, plan.smoothed, size, tmp, fps=meta["fps"],
+                            title=f"{Path(src).name}: raw vs smoothed ({cfg.smooth.method}, "
+                                  f"radius {cfg.smooth.radius})")
         outputs["plot"] = str(plot)
     summary["outputs"] = outputs
     return RunResult(summary, reports, plan, outputs, cfg)
@@ -252,7 +245,7 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
     renderer = Renderer(make_border(cfg.render.border, size), interpolation=cfg.render.interpolation)
     sink_kw = dict(width=w, height=h, fps=meta["fps"], time_base=meta["time_base"], codec=cfg.render.codec,
                    crf=cfg.render.crf, preset=cfg.render.preset)
-    audio_from = str(source.path) if meta["audio"] else None
+    audio_from = source if meta["audio"] else None
     sink = VideoSink(dst, audio_from=audio_from, **sink_kw)
     try:
         panel_sink = VideoSink(panels, **dict(sink_kw, codec="ffv1" if cfg.render.codec == "ffv1" else "h264")) \
