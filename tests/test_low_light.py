@@ -112,3 +112,40 @@ def test_cli_prints_the_lowlight_table(capsys):
     assert main(["bench", "lowlight", "--frames", "20", "--size", "160x96", "--jitter", "impacts"]) == 0
     out = capsys.readouterr().out
     assert "synthetic lamp 160x96 impacts" in out and "removed" in out
+
+
+def test_low_light_accepts_a_fit_on_a_smaller_share_of_noisy_pairs(scene):
+    from steadyframe.analysis import LOW_LIGHT_INLIER_FACTOR
+    from steadyframe.types import Correspondences, FitStatus
+
+    rng = np.random.default_rng(0)
+    good = rng.uniform(20, 300, (40, 2)).astype(np.float32)
+    noise_src = rng.uniform(20, 300, (160, 2)).astype(np.float32)
+    noise_dst = rng.uniform(20, 300, (160, 2)).astype(np.float32)
+    pairs = Correspondences(np.r_[good, noise_src], np.r_[good + [2.0, -1.0], noise_dst], 200)
+    share = 40 / 200                                    # 20 %: under the default 25 %, over 25 % x factor
+    cfg = build_config(scale=1.0, fallback="identity")
+    assert LOW_LIGHT_INLIER_FACTOR * cfg.fit.min_inlier_ratio < share < cfg.fit.min_inlier_ratio
+
+    class Fixed:
+        name = "fixed"
+
+        def reset(self):
+            pass
+
+        def step(self, gray):
+            return pairs
+
+        def pair(self, a, b):
+            return pairs
+
+    for frame, low in ((scene, False), (_dark(scene), True)):
+        an = MotionAnalyzer(cfg, W, H)
+        an.channel = Fixed()
+        an.analyze(frame, 0)
+        rep = an.analyze(frame, 1)
+        assert an._pre.low_light is low
+        if low:
+            assert rep.status == FitStatus.OK and np.allclose(rep.motion[:2, 2], [2.0, -1.0], atol=0.05)
+        else:
+            assert rep.status != FitStatus.OK and "too few inliers" in rep.reason

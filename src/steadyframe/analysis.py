@@ -60,6 +60,11 @@ SATURATED = 235
 MAX_LAMP_FRACTION = 0.15
 #: CLAHE clip limit used in low light when CLAHE was not asked for.
 LOW_LIGHT_CLAHE = 2.5
+#: In low light the fit's least inlier ratio (``cfg.fit.min_inlier_ratio``)
+#: is scaled by this: sensor noise adds many tracks that fit nothing, so a
+#: right fit after a jolt can rest on 15-20 % of the pairs (measured on the
+#: dark moving-lamp clips of ``bench lowlight``; ``min_inliers`` still applies).
+LOW_LIGHT_INLIER_FACTOR = 0.6
 
 
 class _Preprocessor:
@@ -236,7 +241,7 @@ class MotionAnalyzer:
         rep.n_matches = len(corr)
         full = corr.scaled(1.0 / self.scale)
         fit = fit_motion(full.src, full.dst, self.cfg.fit, rng=self._rng, frame_size=self.size)
-        ratio = self.cfg.fit.min_inlier_ratio
+        ratio = self.cfg.fit.min_inlier_ratio * (LOW_LIGHT_INLIER_FACTOR if self._pre.low_light else 1.0)
         if fit and fit.n_inliers < ratio * len(full):
             fit = MotionFit.failed(f"too few inliers: {fit.n_inliers} of {len(full)} "
                                    f"({100 * fit.n_inliers / len(full):.0f} % < {100 * ratio:.0f} %)", len(full))
