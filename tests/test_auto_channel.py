@@ -192,3 +192,22 @@ def test_auto_follows_a_stream_through_textured_and_textureless_scenes(sky):
     assert used[1:10] == ["klt"] * 9 and used[21:] == ["klt"] * 9
     assert used[11:20] == ["direct"] * 9
     assert sum(a != b for a, b in zip(used, used[1:])) <= 4
+
+
+def test_auto_tries_the_whole_ladder_only_now_and_then_on_a_blank_stream(monkeypatch):
+    calls = []
+    ch = AutoChannel(ChannelConfig(name="auto"))
+    real_run = AutoChannel._run
+
+    def counting(self, name, g):
+        calls.append((self._frame, name))
+        return real_run(self, name, g)
+
+    monkeypatch.setattr(AutoChannel, "_run", counting)
+    for i in range(20):                                   # a lens cap, a blank wall
+        ch.step(np.full((120, 160), 20 + (i % 3), np.uint8))
+    per_frame = [sum(1 for f, _ in calls if f == i) for i in range(20)]
+    full = len(ch.available())
+    assert per_frame[1] == full                           # first: every rung
+    assert max(per_frame[2:15]) <= 2                      # then the preferred channel and direct alignment
+    assert per_frame[16] == full                          # and the whole ladder again after HOLD_FRAMES

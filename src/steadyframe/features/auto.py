@@ -208,6 +208,7 @@ class AutoChannel:
         self._kind_count = 0
         self._fails = 0
         self._pref = ""
+        self._barren = 0
         self.scene: SceneMeasure | None = None
 
     def _scene_kind(self, m: SceneMeasure) -> str:
@@ -254,19 +255,25 @@ class AutoChannel:
             order.remove(self.current)
             order.insert(0, self.current)
             self._hold -= 1
+        if self._barren and self._barren % HOLD_FRAMES:
+            # nothing has been usable lately (a blank wall, a lens cap): keep
+            # the per-frame cost down to the preferred channel and direct
+            # alignment, with the whole ladder again every HOLD_FRAMES frames
+            order = [n for n in order if n in (pref, "direct", self.current)]
         chosen = (order[0] if order else "", Correspondences.empty(0))
         if self._prev is None or self._prev.shape != g.shape:
             if order:
                 chosen = (order[0], self._run(order[0], g) or Correspondences.empty(0))
         else:
             best, best_k = None, -1
+            usable = False
             for name in order:
                 c = self._run(name, g)
                 if c is None:
                     continue
                 ok, k = self._quality(name, c, kind)
                 if ok:
-                    chosen = (name, c)
+                    chosen, usable = (name, c), True
                     break
                 # nothing usable: hand the analyzer the most consistent feature
                 # pairs (it will fail them, or fall back); never an untrusted
@@ -278,6 +285,7 @@ class AutoChannel:
                     chosen = best
             if order and order[0] == pref:
                 self._count(chosen[0] == pref)
+            self._barren = 0 if usable else self._barren + 1
         used, result = chosen
         self.current = self.last_used = used
         self._prev = g.copy()
