@@ -228,32 +228,55 @@ def run_vidstab(src, dst, transform: str, detect: str = "", *, crf: int, preset:
 
 
 # ------------------------------------------------------------------ geometry of a run
+def _clip_to_rect(poly, w: float, h: float):
+    """Sutherland-Hodgman: the part of the polygon ``poly`` ((K, 2) vertices) inside
+    ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``."""
+    for axis, bound, keep_below in ((0, -0.5, False), (0, w - 0.5, True), (1, -0.5, False), (1, h - 0.5, True)):
+        out = []
+        n = len(poly)
+        for k in range(n):
+            a, b = poly[k], poly[(k + 1) % n]
+            ina = (a[axis] <= bound) if keep_below else (a[axis] >= bound)
+            inb = (b[axis] <= bound) if keep_below else (b[axis] >= bound)
+            if ina:
+                out.append(a)
+            if ina != inb:
+                t = (bound - a[axis]) / (b[axis] - a[axis])
+                out.append(a + t * (b - a))
+        poly = out
+        if not poly:
+            break
+    return poly
+
+
+def _area(poly) -> float:
+    if len(poly) < 3:
+        return 0.0
+    x = [p[0] for p in poly]
+    y = [p[1] for p in poly]
+    return 0.5 * abs(sum(x[k] * y[(k + 1) % len(x)] - x[(k + 1) % len(x)] * y[k] for k in range(len(x))))
+
+
 def uncovered_fractions(corrections, size: tuple[int, int]):
     """Per frame, the share of the output rectangle that ``corrections[i]`` (input -> output) does not
     cover with the input frame: the part some fill (black, replicated edge, other frames) has to paint.
 
-    Exact for affine and projective corrections whose image of the frame is a
-    convex quadrilateral in front of the camera (area of its intersection
-    with the output rectangle).
+    Exact for affine and projective corrections that keep the frame in front
+    of the camera (the input rectangle's image, clipped to the output
+    rectangle, in float64); 1 for a correction that does not.
     """
-    import cv2
     import numpy as np
 
     W = np.asarray(corrections, np.float64).reshape(-1, 3, 3)
     w, h = size
-    rect = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]], np.float32)
-    pts = np.hstack([rect.astype(np.float64), np.ones((4, 1))])
-    out = np.empty(len(W))
+    corners = np.array([[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]])
+    out = np.ones(len(W))
     for i, M in enumerate(W):
-        q = pts @ M.T
-        if np.any(q[:, 2] <= 0):
-            out[i] = 1.0
+        q = corners @ M.T
+        if not np.all(np.isfinite(q)) or np.any(q[:, 2] <= 0):
             continue
-        quad = (q[:, :2] / q[:, 2:3]).astype(np.float32)
-        if cv2.contourArea(quad, oriented=True) < 0:
-            quad = quad[::-1].copy()
-        area, _ = cv2.intersectConvexConvex(rect, quad)
-        out[i] = max(0.0, 1.0 - float(area) / (w * h))
+        quad = list(q[:, :2] / q[:, 2:3])
+        out[i] = max(0.0, 1.0 - _area(_clip_to_rect(quad, w, h)) / (w * h))
     return out
 
 

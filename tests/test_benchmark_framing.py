@@ -101,8 +101,11 @@ def test_uncovered_fractions_of_known_corrections():
     w, h = SIZE
     shift = np.array([[1.0, 0, 32], [0, 1, 0], [0, 0, 1]])           # 32 px of 320 uncovered on the left
     zoom = np.array([[1.2, 0, -0.1 * (w - 1)], [0, 1.2, -0.1 * (h - 1)], [0, 0, 1]])
+    down = np.array([[1.0, 0, 0], [0, 1, 9], [0, 0, 1]])              # edges on the output's edges, 9 of 180 rows
     u = F.uncovered_fractions(np.stack([np.eye(3), shift, zoom]), SIZE)
     assert u == pytest.approx([0.0, 0.1, 0.0], abs=1e-6)
+    assert F.uncovered_fractions(down[None], SIZE) == pytest.approx([0.05], abs=1e-9)
+    assert F.uncovered_fractions(np.full((1, 3, 3), np.nan), SIZE) == pytest.approx([1.0])
     assert F.uncovered_share(u, SIZE) == pytest.approx((1 / 3, 0.1 / 3, 0.1))
     assert F.correction_scales(np.stack([shift, zoom])) == pytest.approx([1.0, 1.2])
 
