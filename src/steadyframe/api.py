@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import os
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import cv2
+import numpy as np
 
 from ._threads import prefetch
 from .analysis import MotionAnalyzer
@@ -144,7 +146,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
             with open_source(src) as again:
                 last = len(plan.correction) - 1
                 # a decoder that yields more frames on the second pass reuses the last correction
-                pairs = ((fr, plan.correction[min(i, last)])
+                pairs = ((fr, plan.correction[min(i, last)], plan.trajectory[min(i, last)])
                          for i, fr in enumerate(prefetch(again.frames(planes=True))))
                 n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress, meters=meters)
     seconds = time.perf_counter() - t0
@@ -224,7 +226,7 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, l
         for out in ready():
             reports.append(out.report)
             steps.append(PathStep(out.index, out.trajectory, out.smoothed, out.correction, out.zoom))
-            yield out.payload, out.correction
+            yield out.payload, out.correction, out.trajectory
 
     n_out = _render(source, dst, panels, corrected(), cfg, size, meta, progress, stage="stabilize", meters=meters)
     if not reports:
@@ -232,12 +234,43 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, l
     return reports, PathPlan.from_steps(steps), n_out
 
 
+def with_neighbours(frames, k: int):
+    """``(frame, correction, trajectory)`` in order -> the same with each frame's neighbours appended.
+
+    The neighbours of frame ``t`` are up to ``k`` frames on each side, nearest
+    first, as ``(image_j, W_t @ C_t @ inv(C_j))``: frame ``j`` warped into
+    frame ``t``'s output by its known camera motion.  Holds ``2 k + 1`` frames.
+    """
+    window: deque = deque()
+    pos = 0  # index in the window of the next frame to emit
+
+    def emit(i):
+        fr, W, C = window[i]
+        M = W @ C
+        near = sorted((j for j in range(len(window)) if j != i), key=lambda j: (abs(j - i), j > i))
+        return fr, W, C, [(window[j][0].image, M @ np.linalg.inv(window[j][2])) for j in near]
+
+    for item in frames:
+        window.append(item)
+        if len(window) - 1 - pos >= k:
+            yield emit(pos)
+            if pos >= k:
+                window.popleft()
+            else:
+                pos += 1
+    while pos < len(window):
+        yield emit(pos)
+        pos += 1
+
+
 def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Progress, stage="render",
             meters=None) -> int:
-    """Warp and encode ``(source_frame, correction)`` pairs; returns frames written.
+    """Warp and encode ``(source_frame, correction, trajectory)`` triples; returns frames written.
 
     Warping runs in the writer thread, beside the encoder.  Both outputs are
     written atomically: on any exception neither replaces an existing file.
+    A filling border policy composes each frame from its neighbours, so the
+    frames go through a window of them first.
     """
     from .viz import four_panel
 
@@ -254,9 +287,13 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
         sink.abort()
         raise
 
+    if renderer.fills:
+        frames = with_neighbours(frames, renderer.policy.neighbours)
+
     def write(item):
-        fr, correction = item
-        img, is_planes = renderer.render(fr, correction, planes=sink.takes_i420)
+        fr, correction = item[:2]
+        img, is_planes = renderer.render(fr, correction, planes=sink.takes_i420,
+                                         neighbours=item[3] if len(item) > 3 else None)
         if meters is not None:
             meters[0].push(fr.luma)
             meters[1].push(_luma(img, is_planes))

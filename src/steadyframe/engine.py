@@ -210,6 +210,11 @@ class PathFollower:
         self._params: list[np.ndarray] = []  # whole-clip mode only
         self.frames_in = 0
 
+    @property
+    def trajectory(self) -> np.ndarray:
+        """The newest frame's trajectory (frame 0 to it), (3, 3)."""
+        return self._C.copy()
+
     def push(self, motion: np.ndarray | None) -> list[PathStep]:
         """Add the next frame's motion from the previous frame (None or ignored for the first)."""
         if self.frames_in > 0:
@@ -385,6 +390,7 @@ class Stabilizer:
         self._analyzer: MotionAnalyzer | None = None
         self._follower: PathFollower | None = None
         self._buffer: deque = deque()
+        self._shown: deque = deque(maxlen=getattr(self._renderer.policy, "neighbours", 0))
         self.size: tuple[int, int] | None = None
         self.frames_in = 0
         self.last_report: FrameReport | None = None
@@ -395,6 +401,7 @@ class Stabilizer:
         self._analyzer = MotionAnalyzer(self.cfg, w, h)
         self._follower = PathFollower(self.cfg, self.size, self.lookahead)
         self._renderer = Renderer(self._follower.border, interpolation=self.cfg.render.interpolation)
+        self._shown = deque(maxlen=getattr(self._renderer.policy, "neighbours", 0))
 
     def prepare(self, frame: np.ndarray) -> np.ndarray:
         """Analysis frame of ``frame`` (stateless; for preparing frames in another thread)."""
@@ -419,19 +426,37 @@ class Stabilizer:
         self.last_report = rep
         if self.on_report is not None:
             self.on_report(rep)
-        self._buffer.append((frame if self.render else None, time_s, rep, payload))
+        self._buffer.append([frame if self.render else None, time_s, rep, payload, None])
         self.frames_in += 1
-        return self._emit(self._follower.push(rep.motion))
+        steps = self._follower.push(rep.motion)
+        self._buffer[-1][4] = self._follower.trajectory
+        return self._emit(steps)
 
     def flush(self) -> list[StabilizedFrame]:
         """Return every frame still buffered (end of stream)."""
         return self._emit(self._follower.flush()) if self._follower is not None else []
 
+    def _neighbours(self, st: PathStep) -> list:
+        """Frames around ``st`` (shown ones and those waiting), warped into its output, nearest first."""
+        M = st.correction @ st.trajectory
+        past = [(img, M @ np.linalg.inv(C)) for img, C in reversed(self._shown)]
+        ahead = [(b[0], M @ np.linalg.inv(b[4])) for b in self._buffer if b[0] is not None and b[4] is not None]
+        near = []
+        for k in range(max(len(past), len(ahead))):
+            near += past[k:k + 1] + ahead[k:k + 1]
+        return near
+
     def _emit(self, steps: list[PathStep]) -> list[StabilizedFrame]:
         out = []
         for st in steps:
-            frame, t, rep, payload = self._buffer.popleft()
-            img = self._renderer.render(frame, st.correction)[0] if self.render else None
+            frame, t, rep, payload, _ = self._buffer.popleft()
+            img = None
+            if self.render:
+                fills = self._renderer.fills
+                img = self._renderer.render(frame, st.correction,
+                                            neighbours=self._neighbours(st) if fills else None)[0]
+                if fills:
+                    self._shown.append((frame, st.trajectory))
             out.append(StabilizedFrame(img, st.index, t, st.correction, rep,
                                        latency_frames=self.frames_in - 1 - st.index, trajectory=st.trajectory,
                                        smoothed=st.smoothed, zoom=st.zoom, payload=payload))

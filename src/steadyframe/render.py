@@ -257,6 +257,26 @@ class AdaptiveBorder(CropBorder):
         return _FitStream(self, hold=False)
 
 
+@BORDERS.register("fill")
+@dataclass(frozen=True)
+class FillBorder(BorderPolicy):
+    """The whole field of view, no zoom: uncovered pixels are filled from neighbouring frames.
+
+    Each uncovered pixel takes the median of the nearest frames in time that
+    cover it, warped by their known motion (:mod:`steadyframe.fill`): the
+    median leaves no ghost of a moving object, the seam is feathered, and
+    pixels no neighbour covers repeat the edge.  Offline the neighbours are
+    up to ``neighbours`` frames on each side; live, the frames already shown.
+    """
+
+    neighbours: int = 6
+
+    name: ClassVar[str] = "fill"
+    warp_mode: ClassVar[str] = "black"
+    #: The renderer composes the frame from its neighbours.
+    fills: ClassVar[bool] = True
+
+
 def make_border(name: str, size: tuple[int, int], *, max_zoom: float = 1.5, radius: int = 15) -> BorderPolicy:
     """The border policy registered as ``name`` for ``size`` frames (OptionError if unknown)."""
     return BORDERS.get(name)(size=(int(size[0]), int(size[1])), max_zoom=float(max_zoom), radius=int(radius))
@@ -276,9 +296,25 @@ class Renderer:
         if self.mode not in ("black", "replicate", "reflect"):
             raise OptionError(f"border policy {policy.name!r} has no warp mode {self.mode!r}")
 
-    def render(self, frame, correction: np.ndarray, *, planes: bool = False) -> tuple[np.ndarray, bool]:
-        """``(picture, is_planes)``: I420 planes when ``planes`` and the frame has them, else BGR."""
+    @property
+    def fills(self) -> bool:
+        """Whether frames are composed from their neighbours (pass them to :meth:`render`)."""
+        return bool(getattr(self.policy, "fills", False))
+
+    def render(self, frame, correction: np.ndarray, *, planes: bool = False,
+               neighbours=None) -> tuple[np.ndarray, bool]:
+        """``(picture, is_planes)``: I420 planes when ``planes`` and the frame has them, else BGR.
+
+        ``neighbours`` -- ``(image_j, matrix_j)`` pairs, nearest in time first,
+        each matrix taking frame ``j``'s pixels to this output -- fill what the
+        correction uncovers when the policy fills (the picture is then BGR).
+        """
         kw = dict(interpolation=self.interpolation)
+        if self.fills:
+            from .fill import fill_uncovered
+
+            img = frame if isinstance(frame, np.ndarray) else frame.image
+            return fill_uncovered(img, correction, neighbours or [], **kw), False
         if isinstance(frame, np.ndarray):
             return warp_frame(frame, correction, self.mode, **kw), False
         yuv = getattr(frame, "yuv", None)
