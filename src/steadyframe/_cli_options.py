@@ -63,9 +63,18 @@ def add_pipeline_options(p: argparse.ArgumentParser, *,
             continue
         g.add_argument(*flags, dest=name, type=typ, choices=option_choices(name), metavar=o.metavar,
                        default=None, help=f"{o.help} (default: {o.shown_default or _shown(default)})")
+    if names is None:  # --vidstab, --vidstab-python: other stabilizers' options, under the flags above
+        from .compat import add_compat_flags
+
+        add_compat_flags(p)
     return groups
 
 
 def pipeline_options(args: argparse.Namespace) -> dict:
-    """The flat options given on the command line (None for those left out)."""
-    return {name: getattr(args, name) for name in OPTIONS if hasattr(args, name)}
+    """The flat options given on the command line (None for those left out).
+
+    ``--vidstab`` / ``--vidstab-python`` options fill in those the flags left out.
+    """
+    from .compat import compat_cli_options
+
+    return compat_cli_options(args, {name: getattr(args, name) for name in OPTIONS if hasattr(args, name)})
