@@ -155,6 +155,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     summary["frames_out"] = n_out
     summary["size"] = f"{size[0]}x{size[1]}"
     summary["output"] = str(dst)
+    summary.update(meta.get("fill") or {})
     if meters is not None:
         summary["roughness_in_measured_px"] = round(meters[0].roughness, 3)
         summary["roughness_out_px"] = round(meters[1].roughness, 3)
@@ -309,4 +310,5 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
         for item in frames:
             out.submit(item)
             progress(stage, out.submitted, meta["total"])
+    meta["fill"] = renderer.fill_summary()
     return out.submitted

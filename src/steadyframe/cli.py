@@ -113,7 +113,11 @@ def _print_summary(s: dict) -> None:
         lines.append(f"  shake        roughness {s['roughness_in_px']} -> {s['path_roughness_out_px']} px/frame^2 "
                      f"(estimated from the camera path; --measure measures the output){tail}")
     if (s.get("max_zoom") or 1.0) > 1.0:
-        lines.append(f"  zoom         {s.get('min_zoom', 1.0)}x to {s['max_zoom']}x (mean {s.get('mean_zoom', 1.0)}x)")
+        lines.append(f"  zoom         {s.get('min_zoom', 1.0)}x to {s['max_zoom']}x (mean {s.get('mean_zoom', 1.0)}x), "
+                     f"{s.get('cropped_pct_mean', 0)} % of the picture cropped on average")
+    if "filled_pct_mean" in s:
+        lines.append(f"  fill         {s['filled_pct_mean']} % of the frame filled from neighbouring frames on "
+                     f"average, {s['filled_pct_max']} % at most ({s.get('replicated_pct_max', 0)} % replicated)")
     for kind, path in (s.get("outputs") or {}).items():
         if kind != "video":
             lines.append(f"  {kind:<12} {path}")

@@ -39,8 +39,11 @@ def coverage(size: tuple[int, int], matrix: np.ndarray, *, erode: int = 1) -> np
 def fill_uncovered(image: np.ndarray, correction: np.ndarray,
                    neighbours: Sequence[tuple[np.ndarray, np.ndarray]], *,
                    max_candidates: int = 5, feather: int = FEATHER,
-                   interpolation: str = "linear") -> np.ndarray:
+                   interpolation: str = "linear", stats: dict | None = None) -> np.ndarray:
     """The output frame of BGR ``image`` under ``correction``, its uncovered pixels filled.
+
+    ``stats``, when given, receives ``uncovered`` (fraction of the frame the
+    correction uncovered) and ``unfilled`` (fraction no neighbour covered).
 
     Parameters
     ----------
@@ -60,6 +63,9 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
     out = warp_frame(image, correction, "black", interpolation=interpolation)
     own = coverage((w, h), correction)
     holes = ~own
+    if stats is not None:
+        stats["uncovered"] = float(holes.mean())
+        stats["unfilled"] = 0.0
     if not holes.any():
         return out
     ys, xs = np.nonzero(holes)
@@ -90,6 +96,8 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
         if sel.any():
             filled[sel] = np.median(stack[:k, sel], axis=0)
     none = count == 0
+    if stats is not None:
+        stats["unfilled"] = float(none.sum()) / float(h * w)
     if none.any():  # the last resort: the frame's own edge, replicated
         rep = warp_frame(image, correction, "replicate", interpolation=interpolation)
         filled[none] = rep[ys[none], xs[none]]

@@ -292,9 +292,20 @@ class Renderer:
     def __init__(self, policy: BorderPolicy, *, interpolation: str = "linear"):
         self.policy = policy
         self.interpolation = interpolation
+        #: Filling policies: frames rendered, and the sum and largest fraction of each frame filled.
+        self.fill_stats = {"frames": 0, "filled_sum": 0.0, "filled_max": 0.0, "unfilled_max": 0.0}
         self.mode = policy.warp_mode
         if self.mode not in ("black", "replicate", "reflect"):
             raise OptionError(f"border policy {policy.name!r} has no warp mode {self.mode!r}")
+
+    def fill_summary(self) -> dict:
+        """Percent of the frame filled from neighbours (mean, max) and left to edge replication (max)."""
+        fs = self.fill_stats
+        if not fs["frames"]:
+            return {}
+        return {"filled_pct_mean": round(100 * fs["filled_sum"] / fs["frames"], 2),
+                "filled_pct_max": round(100 * fs["filled_max"], 2),
+                "replicated_pct_max": round(100 * fs["unfilled_max"], 2)}
 
     @property
     def fills(self) -> bool:
@@ -314,7 +325,14 @@ class Renderer:
             from .fill import fill_uncovered
 
             img = frame if isinstance(frame, np.ndarray) else frame.image
-            return fill_uncovered(img, correction, neighbours or [], **kw), False
+            st: dict = {}
+            out = fill_uncovered(img, correction, neighbours or [], stats=st, **kw)
+            fs = self.fill_stats
+            fs["frames"] += 1
+            fs["filled_sum"] += st["uncovered"]
+            fs["filled_max"] = max(fs["filled_max"], st["uncovered"])
+            fs["unfilled_max"] = max(fs["unfilled_max"], st["unfilled"])
+            return out, False
         if isinstance(frame, np.ndarray):
             return warp_frame(frame, correction, self.mode, **kw), False
         yuv = getattr(frame, "yuv", None)

@@ -71,6 +71,9 @@ def summarize(reports: list[FrameReport], plan: PathPlan, size: tuple[int, int],
         "min_zoom": round(float(np.min(zoom)), 4) if len(zoom) else 1.0,
         "mean_zoom": round(float(np.mean(zoom)), 4) if len(zoom) else 1.0,
         "max_zoom": round(float(np.max(zoom)), 4) if len(zoom) else 1.0,
+        # share of the picture the zoom crops away (area), percent
+        "cropped_pct_mean": round(float(np.mean(100 * (1 - 1 / zoom ** 2))), 2) if len(zoom) else 0.0,
+        "cropped_pct_max": round(float(np.max(100 * (1 - 1 / zoom ** 2))), 2) if len(zoom) else 0.0,
     }
 
 
