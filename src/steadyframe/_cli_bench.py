@@ -100,6 +100,14 @@ def _cmd_lowlight(args) -> int:
     return 0
 
 
+def _cmd_scenes(args) -> int:
+    from .bench.lowtexture import write_low_texture_set
+
+    for p in write_low_texture_set(args.folder, args.clip or (), seed=args.seed, per_clip=args.per_clip):
+        print(p)
+    return 0
+
+
 def _cmd_ablation(args) -> int:
     from .bench import ablation as B
 
@@ -172,6 +180,14 @@ def add_parsers(sub) -> None:
     ll.add_argument("--channel", choices=CHANNELS.names(), help="channel (default: the default settings')")
     ll.add_argument("--json", action="store_true", help="print the rows as one JSON document")
     ll.set_defaults(func=_cmd_lowlight)
+
+    sc = bsub.add_parser("scenes", help="write low-feature test photographs (for bench accuracy --images)")
+    sc.add_argument("folder", metavar="DIR", help="folder to write the PNG files into")
+    sc.add_argument("--clip", action="append", metavar="VIDEO",
+                    help="also cut the least textured frames of this video (repeatable)")
+    sc.add_argument("--per-clip", type=int, default=2, help="frames cut per video (default: %(default)s)")
+    sc.add_argument("--seed", type=int, default=0, help="synthesis seed (default: %(default)s)")
+    sc.set_defaults(func=_cmd_scenes)
 
     r = bsub.add_parser("ablation", help="detector refinements of the mine-rescue robot stabilizer's ablation (its Table 4) on the synthetic suite")
     r.add_argument("--channel", action="append", choices=sorted(ABLATION_ROWS),

@@ -102,3 +102,10 @@ def test_cli_runs_the_published_protocol(low_set, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["settings"]["protocol"] == "published"
     assert {r["channel_used"] for r in out["records"] if r["ok"]} <= {"klt"}
+
+
+def test_cli_writes_the_scene_set(tmp_path, capsys):
+    assert main(["bench", "scenes", str(tmp_path / "set")]) == 0
+    written = capsys.readouterr().out.split()
+    assert sorted(Path(p).name for p in written) == sorted(f"{n}.png" for n in SCENES)
+    assert all(cv2.imread(p) is not None for p in written)

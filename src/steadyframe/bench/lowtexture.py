@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..types import InputError, OutputError
+from ..types import InputError, OptionError, OutputError
 
 __all__ = ["cloudy_sky", "dark_scene", "plaster_wall", "SCENES", "frames_from_clip", "write_low_texture_set"]
 
@@ -108,6 +108,8 @@ def frames_from_clip(path: str | os.PathLike, n: int = 2, candidates: int = 8) -
 def write_low_texture_set(folder: str | os.PathLike, clips=(), seed: int = 0, per_clip: int = 2) -> list[str]:
     """Write the synthetic scenes (and ``per_clip`` frames of each video in ``clips``)
     as PNG files into ``folder``; returns their paths."""
+    if isinstance(per_clip, bool) or int(per_clip) != per_clip or not 1 <= per_clip <= 100:
+        raise OptionError(f"frames per clip must be 1..100, got {per_clip!r}")
     d = Path(folder)
     try:
         d.mkdir(parents=True, exist_ok=True)
