@@ -29,8 +29,12 @@ def add_parsers(sub) -> None:
     p.add_argument("--smoother", choices=smoothers, help="path smoother (default: kalman)")
     p.add_argument("--strength", "--radius", dest="radius", type=int, metavar="FRAMES",
                    help="smoothing strength in frames (default: 10)")
-    p.add_argument("--border", choices=["black", "replicate", "reflect", "crop", "adaptive"],
-                   help="border policy (default: replicate)")
+    from .config import option_choices
+
+    p.add_argument("--border", choices=option_choices("border"),
+                   help="border policy; crop, adaptive and fill work within the lookahead (default: replicate)")
+    p.add_argument("--crop-ratio", type=float, metavar="R",
+                   help="l1 smoother: keep this fraction of each side (default: 0.9 live)")
     p.add_argument("--loop", action="store_true", help="play a file or folder again when it ends")
     p.add_argument("--fps", type=float, help="frame rate of an image folder (default: 30)")
     p.add_argument("--record", metavar="OUT", help="save the stabilized stream (.mp4/.mkv/.mov h264, .avi mjpeg)")
@@ -107,7 +111,8 @@ def _cmd_live(args) -> int:
             from .live._security import check_token
 
             check_token(args.token)
-    opts = {"channel": args.channel, "smoother": args.smoother, "radius": args.radius, "border": args.border}
+    opts = {"channel": args.channel, "smoother": args.smoother, "radius": args.radius, "border": args.border,
+            "crop_ratio": args.crop_ratio}
     session = LiveSession(
         _source(args.source), preset=args.preset, latency_frames=args.latency_frames, record=args.record,
         max_frames=args.max_frames, duration=args.duration,

@@ -122,3 +122,21 @@ def test_frame_size_change_starts_a_new_stream_and_bad_frames_raise():
         st.push(np.zeros((10, 10), np.uint8))
     with pytest.raises(OptionError):
         LiveStabilizer(latency_frames=-1)
+
+
+@pytest.mark.parametrize("opts", [dict(smoother="l1"), dict(border="fill"), dict(smoother="l1", border="crop")])
+def test_live_runs_the_crop_constrained_path_and_fill_within_its_lookahead(opts):
+    from steadyframe.warp import required_zoom
+
+    _, frames, _ = shaky(30)
+    st = LiveStabilizer(latency_frames=4, **opts)
+    out = [o for i, f in enumerate(frames) for o in st.push(f, i / 30.0)] + st.flush()
+    assert [o.index for o in out] == list(range(30))
+    assert all(o.latency_frames <= 4 for o in out)
+    h, w = frames[0].shape[:2]
+    if opts.get("border") != "fill":  # the crop window stays inside every frame
+        assert np.all(required_zoom(np.stack([o.transform for o in out]), (w, h)) <= 1 + 1e-6)
+    else:  # no more black than the picture itself has
+        dark = [(o.image.astype(int).sum(axis=2) < 10).mean() - (f.astype(int).sum(axis=2) < 10).mean()
+                for o, f in zip(out, frames)]
+        assert max(dark) < 0.01, max(dark)
