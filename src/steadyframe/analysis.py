@@ -24,7 +24,7 @@ import numpy as np
 
 from .config import AnalysisConfig, Config
 from .features import make_channel
-from .motion import align_direct, fit_motion
+from .motion import MotionPrior, align_direct, fit_motion
 from .types import FitStatus, FrameReport, MotionFit
 
 __all__ = ["MotionAnalyzer", "prepare_gray", "analysis_scale", "mask_light_sources"]
@@ -208,6 +208,8 @@ class MotionAnalyzer:
         self.channel.reset()
         self._prev_gray: np.ndarray | None = None
         self._recent: deque[np.ndarray] = deque(maxlen=5)
+        # what moving-object rejection remembers: the camera's recent motion and the tracked object
+        self._motion_prior = MotionPrior(self._recent)
         self._rng = np.random.default_rng(self.cfg.fit.seed)
 
     def prepare(self, frame: np.ndarray) -> np.ndarray:
@@ -240,9 +242,12 @@ class MotionAnalyzer:
             return rep
         rep.n_matches = len(corr)
         full = corr.scaled(1.0 / self.scale)
-        fit = fit_motion(full.src, full.dst, self.cfg.fit, rng=self._rng, frame_size=self.size)
+        fit = fit_motion(full.src, full.dst, self.cfg.fit, rng=self._rng, frame_size=self.size,
+                         prior=self._motion_prior)
         ratio = self.cfg.fit.min_inlier_ratio * (LOW_LIGHT_INLIER_FACTOR if self._pre.low_light else 1.0)
-        if fit and fit.n_inliers < ratio * len(full):
+        # pairs on a rejected moving object are not failures of the fit: judge it on the rest
+        considered = len(full) - int(getattr(fit, "moving", 0) or 0)
+        if fit and fit.n_inliers < ratio * considered:
             fit = MotionFit.failed(f"too few inliers: {fit.n_inliers} of {len(full)} "
                                    f"({100 * fit.n_inliers / len(full):.0f} % < {100 * ratio:.0f} %)", len(full))
         t3 = time.perf_counter()

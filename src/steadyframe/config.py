@@ -52,6 +52,9 @@ class AnalysisConfig:
     denoise : {"none", "gaussian", "median", "bilateral"}
     clahe : bool
         Contrast-limited adaptive histogram equalization before detection (low light).
+    low_light : {"auto", "on", "off"}
+        Low-light handling (stronger denoise, light sources masked, CLAHE, a
+        more lenient fit): ``auto`` turns it on from the measured light level.
     """
 
     scale: float = 0.0
@@ -59,12 +62,14 @@ class AnalysisConfig:
     denoise: str = "gaussian"
     clahe: bool = False
     clahe_clip: float = 3.0
+    low_light: str = "auto"
 
     def __post_init__(self):
         _check(0.0 <= self.scale <= 1.0, f"analysis scale must be in (0, 1], got {self.scale}")
         _check(16 <= self.target_width <= 8192, f"analysis width must be 16..8192, got {self.target_width}")
         _one_of(self.denoise, {"none", "gaussian", "median", "bilateral"}, "denoise filter")
         _check(self.clahe_clip > 0, "clahe clip limit must be > 0")
+        _one_of(self.low_light, {"auto", "on", "off"}, "low-light mode")
 
 
 @dataclass(frozen=True)
@@ -447,6 +452,8 @@ OPTIONS: dict[str, Option] = {
     "denoise": Option("analysis", "denoise", "denoising of the analysis frame",
                       ("none", "gaussian", "median", "bilateral")),
     "clahe": Option("analysis", "clahe", "contrast-limited histogram equalization before detection (low light)"),
+    "low_light": Option("analysis", "low_light", "low-light handling; auto follows the measured light level",
+                        ("auto", "on", "off")),
     "max_keypoints": Option("channel", "max_keypoints", "keypoints kept per frame", metavar="N"),
     "spread": Option("channel", "spread", "how keypoints are spread over the frame", ("grid", "anms", "none")),
     "matcher": Option("channel", "matcher", "descriptor matcher", ("bf", "flann")),

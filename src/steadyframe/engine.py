@@ -198,7 +198,9 @@ class PathFollower:
             self._stream = None if lookahead is None else self.smoother.stream(int(lookahead))
         # a border policy that fits the path into its crop gets a lightly smoothed path beside it
         self._weak = None
-        if getattr(self.border, "uses_weak_path", False) and not self._plans:
+        # (not for a smoother that holds the camera still: easing would let a locked camera drift)
+        if getattr(self.border, "uses_weak_path", False) and not self._plans \
+                and not getattr(self.smoother, "holds_still", False):
             from .config import SmoothConfig
 
             self._weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))

@@ -119,9 +119,6 @@ def test_locked_output_registers_to_the_reference_frame(static_clip, tmp_path, m
         assert before[0] > 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="the crop border eases every path towards a lightly smoothed one where "
-                   "its zoom (chosen for that path) cannot cover it, which lets a locked camera drift; the "
-                   "engine should skip that path for smoothers that hold still (LockSmoother.holds_still)")
 def test_tripod_with_the_crop_border_stays_locked(tmp_path):
     import steadyframe as sf
 
