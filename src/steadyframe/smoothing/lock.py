@@ -1,12 +1,13 @@
 """A tripod: the camera path held still at one reference frame.
 
-Seed 001's direct compensation chain warps each frame by the inverse of its
-motion to the previous, already-stabilised frame; chaining these corrections
-aligns every frame to frame 0, a constant target path.  The same holds for
-any reference frame ``k``: the target path is ``path[k]`` on every frame, so
-each output frame shows what frame ``k`` showed (vid.stab's tripod mode).
-All motion is removed, intended pans included (the borders grow without bound
-on a pan).  The radius is ignored.
+The direct compensation chain of "Feature Matching-Based Algorithm: A
+Comprehensive Comparative Analysis for Video Stabilization" warps each frame
+by the inverse of its motion to the previous, already-stabilised frame;
+chaining these corrections aligns every frame to frame 0, a constant target
+path.  The same holds for any reference frame ``k``: the target path is
+``path[k]`` on every frame, so each output frame shows what frame ``k``
+showed (vid.stab's tripod mode).  All motion is removed, intended pans
+included (the borders grow without bound on a pan).  The radius is ignored.
 """
 
 from __future__ import annotations
