@@ -103,6 +103,10 @@ def test_ffmpeg_filter_syntax_and_mappings():
     assert parse_vidstab("vidstabdetect=shakiness=8:accuracy=12,vidstabtransform=smoothing='20':zoom=3") == \
         {"shakiness": "8", "accuracy": "12", "smoothing": "20", "zoom": "3"}
     assert parse_vidstab("smoothing=4:smoothing=9") == {"smoothing": "9"}  # the last one counts
+    # the detect filter's tripod is the reference frame, the transform filter's a switch
+    assert parse_vidstab("vidstabdetect=tripod=25,vidstabtransform=tripod=1") == {"tripod": "25"}
+    assert parse_vidstab("vidstabdetect=tripod=25,vidstabtransform=tripod=0") == {"tripod": "0"}
+    assert parse_vidstab("vidstabtransform=tripod=1") == {"tripod": "1"}
     from_string = vidstab_options("smoothing=15:optzoom=2:interpol=bicubic")
     assert vidstab_options({"Smoothing": 15, "optzoom": 2, "interpol": "bicubic"}) == from_string
     with pytest.raises(OptionError):

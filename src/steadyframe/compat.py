@@ -75,7 +75,9 @@ def parse_vidstab(spec: str) -> dict[str, str]:
 
     A leading filter name (``vidstabdetect=``, ``vidstabtransform=``) is
     dropped, and a ``,`` may separate the two filters' option lists.  A key
-    given twice keeps its last value, as FFmpeg does.  Raises OptionError for
+    given twice keeps its last value, as FFmpeg does, except ``tripod``:
+    ``vidstabtransform=tripod=1`` only switches on the tripod whose reference
+    frame ``vidstabdetect=tripod=N`` chose, so it keeps ``N``.  Raises OptionError for
     an item without ``=`` or with an empty key.
     """
     if not isinstance(spec, str):
@@ -83,12 +85,12 @@ def parse_vidstab(spec: str) -> dict[str, str]:
     out: dict[str, str] = {}
     for chain in spec.split(","):
         chain = chain.strip()
+        transform_side = False
         for name in _FILTERS:
-            if chain.startswith(name + "="):
+            if chain.startswith(name + "=") or chain == name:
+                transform_side = name == "vidstabtransform"
                 chain = chain[len(name) + 1:]
                 break
-            if chain == name:
-                chain = ""
         for item in chain.split(":"):
             item = item.strip()
             if not item:
@@ -97,6 +99,8 @@ def parse_vidstab(spec: str) -> dict[str, str]:
             key = key.strip().lower()
             if not eq or not key:
                 raise OptionError(f"vid.stab option {item!r} is not key=value")
+            if key == "tripod" and transform_side and _unquote(value) == "1" and "tripod" in out:
+                continue  # vidstabtransform's tripod=1 switches on the mode whose frame vidstabdetect chose
             out[key] = _unquote(value)
     return out
 
