@@ -171,7 +171,7 @@ def _cmd_demo(args) -> int:
 
 #: modules that add subcommands: each defines ``add_parsers(subparsers)`` and sets
 #: ``func`` on its parsers; errors are SteadyframeError subclasses, as here.
-_COMMAND_MODULES: tuple[str, ...] = ("._cli_measure", "._cli_live", "._cli_bench", "._cli_train")
+_COMMAND_MODULES: tuple[str, ...] = ("._cli_measure", "._cli_live", "._cli_bench", "._cli_train", "._cli_batch")
 
 
 def build_parser() -> argparse.ArgumentParser:
