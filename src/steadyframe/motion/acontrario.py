@@ -28,8 +28,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .models import FailedEstimation, _points
-from .ransac import _minimal_samples, adaptive_iterations
+from .models import FailedEstimation
+from .ransac import _minimal_samples, adaptive_iterations, pairs_count, valid_pairs
 
 __all__ = ["acontrario", "AContrarioResult", "log_nfa_curve"]
 
@@ -116,23 +116,13 @@ def acontrario(src, dst, model_cls, *, max_iterations: int = 1000, confidence: f
         Fewer inliers than this (default ``min_samples + 1``) is a failure.
     """
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    src = _points(src)
-    dst = _points(dst)
-    n = src.shape[0]
-    s = int(model_cls.min_samples)
-    need = s + 1 if min_inliers is None else max(int(min_inliers), s + 1)
-    empty = np.zeros(n, bool)
     nan = float("nan")
-    if src.shape != dst.shape:
-        return AContrarioResult(FailedEstimation(f"src {src.shape} and dst {dst.shape} differ"),
-                                np.zeros(0, bool), nan, nan)
-    valid = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
-    vidx = np.flatnonzero(valid)
+    pairs = valid_pairs(src, dst, model_cls, min_inliers, extra=1)
+    if isinstance(pairs, FailedEstimation):
+        return AContrarioResult(pairs, np.zeros(pairs_count(src, dst), bool), nan, nan)
+    n, s, need, vidx, vs, vd = pairs
     nv = vidx.size
-    if nv < need:
-        return AContrarioResult(FailedEstimation(f"too few correspondences: {nv} < {need}"),
-                                empty, nan, nan)
-    vs, vd = src[vidx], dst[vidx]
+    empty = np.zeros(n, bool)
     area = _area(vs, vd, frame_size)
     nfa = _NFA(nv, s, area, min_residual=1e-9 * math.sqrt(area))
 

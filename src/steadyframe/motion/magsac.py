@@ -36,8 +36,8 @@ import numpy as np
 from scipy.special import gamma as _gamma_fn
 from scipy.special import gammainc, gammaincc, gammaincinv
 
-from .models import FailedEstimation, _points
-from .ransac import _minimal_samples, adaptive_iterations
+from .models import FailedEstimation
+from .ransac import _minimal_samples, adaptive_iterations, pairs_count, valid_pairs
 
 __all__ = ["magsac", "magsac_weight", "magsac_loss", "K_SIGMA"]
 
@@ -104,20 +104,12 @@ def magsac(src, dst, model_cls, *, threshold: float, max_iterations: int = 1000,
     """
     sm = float(threshold if sigma_max is None else sigma_max)
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    src = _points(src)
-    dst = _points(dst)
-    n = src.shape[0]
-    s = int(model_cls.min_samples)
-    need = s if min_inliers is None else max(int(min_inliers), s)
-    empty = np.zeros(n, bool)
-    if src.shape != dst.shape:
-        return FailedEstimation(f"src {src.shape} and dst {dst.shape} differ"), np.zeros(0, bool)
-    valid = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
-    vidx = np.flatnonzero(valid)
+    pairs = valid_pairs(src, dst, model_cls, min_inliers)
+    if isinstance(pairs, FailedEstimation):
+        return pairs, np.zeros(pairs_count(src, dst), bool)
+    n, s, need, vidx, vs, vd = pairs
     nv = vidx.size
-    if nv < need:
-        return FailedEstimation(f"too few correspondences: {nv} < {need}"), empty
-    vs, vd = src[vidx], dst[vidx]
+    empty = np.zeros(n, bool)
 
     best, best_loss = None, math.inf
     k_needed = float(max_iterations)

@@ -45,6 +45,31 @@ def _sample_indices(rng: np.random.Generator, n: int, s: int, count: int) -> np.
     return out
 
 
+def pairs_count(src, dst) -> int:
+    """Rows of ``src`` when it and ``dst`` agree in shape, else 0 (the size of a failure's mask)."""
+    a, b = _points(src), _points(dst)
+    return a.shape[0] if a.shape == b.shape else 0
+
+
+def valid_pairs(src, dst, model_cls, min_inliers: int | None, *, extra: int = 0):
+    """``(n, s, need, vidx, vs, vd)``: the finite correspondences a robust fit can sample, or a FailedEstimation.
+
+    ``s`` is the model's minimal sample; ``need = max(min_inliers, s + extra)``
+    finite pairs are needed (and as many inliers).
+    """
+    src = _points(src)
+    dst = _points(dst)
+    n = src.shape[0]
+    s = int(model_cls.min_samples)
+    need = s + extra if min_inliers is None else max(int(min_inliers), s + extra)
+    if src.shape != dst.shape:
+        return FailedEstimation(f"src {src.shape} and dst {dst.shape} differ")
+    vidx = np.flatnonzero(np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1))
+    if vidx.size < need:
+        return FailedEstimation(f"too few correspondences: {vidx.size} < {need}")
+    return n, s, need, vidx, src[vidx], dst[vidx]
+
+
 def _minimal_samples(rng: np.random.Generator, n: int, s: int, first: int, batch: int = 64):
     """Endless stream of minimal samples (rows of ``s`` distinct indices), drawn in batches."""
     size = first
@@ -103,20 +128,12 @@ def ransac(src, dst, model_cls, *, threshold: float, max_iterations: int = 1000,
         ``(N,)`` bool mask (the best hypothesis' support even on failure).
     """
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    src = _points(src)
-    dst = _points(dst)
-    n = src.shape[0]
-    s = int(model_cls.min_samples)
-    need = s if min_inliers is None else max(int(min_inliers), s)
-    empty = np.zeros(n, bool)
-    if src.shape != dst.shape:
-        return FailedEstimation(f"src {src.shape} and dst {dst.shape} differ"), np.zeros(0, bool)
-    valid = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
-    vidx = np.flatnonzero(valid)
+    pairs = valid_pairs(src, dst, model_cls, min_inliers)
+    if isinstance(pairs, FailedEstimation):
+        return pairs, np.zeros(pairs_count(src, dst), bool)
+    n, s, need, vidx, vs, vd = pairs
     nv = vidx.size
-    if nv < need:
-        return FailedEstimation(f"too few correspondences: {nv} < {need}"), empty
-    vs, vd = src[vidx], dst[vidx]
+    empty = np.zeros(n, bool)
 
     best_model = None
     best_inl = None
