@@ -41,11 +41,11 @@ from steadyframe.types import OptionError
     ("interpol=bicubic", {"interpolation": "cubic"}),
     ("accuracy=15", {"max_keypoints": option_default("max_keypoints")}),
     ("accuracy=9", {"max_keypoints": round(option_default("max_keypoints") * 9 / 15)}),
-    ("tripod=1", {"smoother": "lock", "border": "crop"}),
-    ("tripod=1:smoothing=30", {"smoother": "lock", "border": "crop"}),  # the tripod overrides smoothing
-    ("tripod=1:relative=0", {"smoother": "lock", "border": "crop"}),
+    ("tripod=1", {"smoother": "lock", "border": "crop", "reference": 0}),
+    ("tripod=1:smoothing=30", {"smoother": "lock", "border": "crop", "reference": 0}),  # tripod overrides smoothing
+    ("tripod=1:relative=0", {"smoother": "lock", "border": "crop", "reference": 0}),
     ("tripod=0:smoothing=8", {"smoother": "gaussian", "radius": 8}),
-    ("tripod=1:optzoom=0:crop=black", {"smoother": "lock", "border": "black"}),
+    ("tripod=1:optzoom=0:crop=black", {"smoother": "lock", "border": "black", "reference": 0}),
     ("relative=1:invert=0", {}),
     ("crop=black", {}),  # vid.stab's default optzoom=1 zooms the border away: nothing to fill
 ])

@@ -263,6 +263,9 @@ class SmoothConfig:
         output is zoomed by its inverse); 0 chooses it (offline: the least
         crop that a Gaussian path of half the radius needs; with a lookahead:
         0.9).
+    reference : int
+        ``lock`` only: the frame (from 0) the camera is held at (vid.stab's
+        ``tripod``).
     max_shift, max_angle : float
         The largest correction applied: a shift of ``max_shift`` times the
         frame diagonal (a fraction, or pixels when > 1) and a rotation of
@@ -276,6 +279,7 @@ class SmoothConfig:
     crop_ratio: float = 0.0
     max_shift: float = 0.25
     max_angle: float = 15.0
+    reference: int = 0
 
     def __post_init__(self):
         _check(0 <= self.radius <= 10_000, f"smoothing radius must be 0..10000 frames, got {self.radius}")
@@ -286,6 +290,8 @@ class SmoothConfig:
                f"crop ratio must be 0 (automatic) or in [0.3, 1], got {self.crop_ratio!r}")
         _check(isinstance(self.max_shift, (int, float)) and 0 < self.max_shift <= 100_000,
                f"max shift must be > 0 (fraction of the diagonal, or pixels when > 1), got {self.max_shift!r}")
+        _check(isinstance(self.reference, int) and not isinstance(self.reference, bool) and self.reference >= 0,
+               f"reference frame must be an integer >= 0, got {self.reference!r}")
         _check(isinstance(self.max_angle, (int, float)) and 0 < self.max_angle <= 90,
                f"max angle must be in (0, 90] degrees, got {self.max_angle!r}")
 
@@ -440,6 +446,8 @@ OPTIONS: dict[str, Option] = {
                         metavar="FRAMES", shown_default="the whole clip"),
     "crop_ratio": Option("smooth", "crop_ratio", "l1 path: keep this fraction of each side of the frame",
                          shown_default="automatic, the least crop the path needs"),
+    "reference": Option("smooth", "reference", "lock smoother: the frame (from 0) the camera is held at",
+                        metavar="FRAME"),
     "max_shift": Option("smooth", "max_shift", "largest correction shift, fraction of the frame diagonal "
                         "(pixels when > 1)"),
     "max_angle": Option("smooth", "max_angle", "largest correction rotation", metavar="DEG"),

@@ -126,7 +126,7 @@ def test_tripod_with_the_crop_border_stays_locked(tmp_path):
                      intensity="medium", seed=5)
     clip = write_clip(synthesize(spec), tmp_path / "clip", codec="ffv1")
     opts = vidstab_options("tripod=1")
-    assert opts == {"smoother": "lock", "border": "crop"}
+    assert opts == {"smoother": "lock", "border": "crop", "reference": 0}
     res = sf.stabilize(clip["shaky"], tmp_path / "tripod.mkv", codec="ffv1", **opts)
     after = _registered_to(read_frames(tmp_path / "tripod.mkv"), 0)
     assert max(after) < 0.35, np.round(after, 2)

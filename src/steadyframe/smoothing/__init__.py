@@ -61,8 +61,11 @@ def make_smoother(cfg: SmoothConfig) -> Smoother:
     Raises :class:`OptionError` for an unknown method, or for an offline-only
     smoother (``l1``) combined with a finite ``cfg.lookahead``.
     """
+    import dataclasses
+
     cls = SMOOTHERS.get(cfg.method)
-    sm = cls(radius=cfg.radius)
+    extra = {"reference": cfg.reference} if "reference" in {f.name for f in dataclasses.fields(cls)} else {}
+    sm = cls(radius=cfg.radius, **extra)
     if sm.requires_offline and cfg.lookahead is not None:
         raise OptionError(f"{cfg.method} smoother is offline only; "
                           f"set lookahead to None (got {cfg.lookahead})")
