@@ -70,7 +70,8 @@ else
 fi
 log "ffmpeg: $(ffmpeg -hide_banner -version | head -1)"
 ffmpeg -hide_banner -filters 2>/dev/null | grep vidstab | sed 's/^/[setup_peers]   /'
-if ! ffmpeg -hide_banner -encoders 2>/dev/null | grep -q libx264; then
+encoders="$(ffmpeg -hide_banner -encoders 2>/dev/null || true)"  # grep -q on a pipe would SIGPIPE ffmpeg under pipefail
+if ! grep -q libx264 <<<"$encoders"; then
   log "ERROR: ffmpeg lacks the libx264 encoder"; exit 1
 fi
 
