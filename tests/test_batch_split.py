@@ -101,3 +101,27 @@ def test_split_run_matches_a_single_run(long_clip, tmp_path, client, channel, an
     assert times == ref_times and len(times) == N
     assert audio == ref_audio == "aac"
     assert not list(tmp_path.glob(".split*"))  # segment files removed
+
+
+def test_batch_splits_long_files_only(long_clip, tmp_path, client):
+    import json
+    import shutil
+    import sqlite3
+
+    from steadyframe.batch import MANIFEST_NAME, run_batch
+
+    src = tmp_path / "in"
+    src.mkdir()
+    shutil.copy(long_clip, src / "long.mp4")
+    res = run_batch([src], tmp_path / "out", scheduler=client.scheduler.address, split=4, split_min_frames=N,
+                    options={"channel": "orb"})
+    assert (res.done, res.failed, res.frames) == (1, 0, N)
+    with sqlite3.connect(tmp_path / "out" / MANIFEST_NAME) as db:
+        (summary,) = db.execute("SELECT summary FROM files").fetchone()
+    assert json.loads(summary)["segments"] == 4
+    assert len(_stream(tmp_path / "out" / "long.mp4")[0]) == N
+    # shorter than the threshold: one piece
+    res = run_batch([src], tmp_path / "out2", scheduler=client.scheduler.address, split=4, split_min_frames=N + 1)
+    with sqlite3.connect(tmp_path / "out2" / MANIFEST_NAME) as db:
+        (summary,) = db.execute("SELECT summary FROM files").fetchone()
+    assert res.done == 1 and "segments" not in json.loads(summary)

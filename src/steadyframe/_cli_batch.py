@@ -54,6 +54,10 @@ def add_parsers(sub) -> None:
     b.add_argument("--scheduler", metavar="ADDRESS",
                    help="submit to an existing Dask cluster, e.g. tcp://HOST:8786 (workers need the package "
                         "and the files on shared storage)")
+    b.add_argument("--split", type=int, default=1, metavar="N",
+                   help="cut each long file into N segments that several workers stabilize (default: 1, no cut)")
+    b.add_argument("--split-min-frames", type=int, default=9000, metavar="FRAMES",
+                   help="files this long or longer are cut by --split (default: %(default)s, 5 min at 30 fps)")
     b.add_argument("--measure", action="store_true", help="measure the motion left in every output video")
     b.add_argument("--json", action="store_true", help="print the result as one JSON document")
     b.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -73,6 +77,8 @@ def _cmd_batch(args) -> int:
         raise OptionError(f"--workers must be at least 1, got {args.workers}")
     if args.workers is not None and args.scheduler:
         raise OptionError("--workers sizes the local cluster; it cannot be combined with --scheduler")
+    if args.split < 1 or args.split_min_frames < 2:
+        raise OptionError("--split must be at least 1 and --split-min-frames at least 2")
     opts = {k: v for k, v in pipeline_options(args).items() if v is not None}
     common = dict(preset=args.preset, options=opts, include=args.include, exclude=args.exclude,
                   container=args.container, resume=args.resume, measure=args.measure)
@@ -88,7 +94,8 @@ def _cmd_batch(args) -> int:
         print(f"{len(todo)} to stabilize, {len(planned) - len(todo)} already finished (dry run: nothing written)")
         return 0
     res = run_batch(args.inputs, args.out, scheduler=args.scheduler, workers=args.workers,
-                    quiet=args.quiet or args.json, **common)
+                    quiet=args.quiet or args.json, split=args.split, split_min_frames=args.split_min_frames,
+                    **common)
     if args.json:
         print(json.dumps({"out": res.out_dir, "manifest": res.manifest, "done": res.done, "failed": res.failed,
                           "skipped": res.skipped, "frames": res.frames, "seconds": res.seconds,

@@ -141,6 +141,7 @@ def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *
               options: dict[str, Any] | None = None, include: Sequence[str] = (), exclude: Sequence[str] = (),
               container: str = "mp4", resume: bool = False, measure: bool = False,
               scheduler: str | None = None, workers: int | None = None, quiet: bool = True,
+              split: int = 1, split_min_frames: int = 9000,
               on_result: Callable[[BatchItem, dict], None] | None = None) -> BatchResult:
     """Stabilize every input into ``out_dir``, one Dask task per file, recording
     each in the manifest (see :mod:`steadyframe.batch.manifest`) as it finishes.
@@ -149,7 +150,9 @@ def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *
     on.  With ``resume``, files already finished with the same fingerprint and
     settings are skipped.  On an interrupt (Ctrl-C) the submitted work is
     cancelled and everything finished so far stays recorded.  ``options`` are
-    flat settings, as for :func:`steadyframe.stabilize`.
+    flat settings, as for :func:`steadyframe.stabilize`.  With ``split`` > 1,
+    files of at least ``split_min_frames`` frames are cut into ``split``
+    segments that several workers stabilize (see :mod:`steadyframe.batch.split`).
     """
     options = {k: v for k, v in (options or {}).items() if v is not None}
     planned, digest = plan_batch(inputs, out_dir, preset=preset, options=options, include=include,
@@ -175,13 +178,14 @@ def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *
             else:
                 todo.append(p)
         if todo:
-            _run_tasks(todo, out, m, digest, preset, options, measure, scheduler, workers, quiet, result, on_result)
+            _run_tasks(todo, out, m, digest, preset, options, measure, scheduler, workers, quiet, result, on_result,
+                       split=split, split_min_frames=split_min_frames)
     result.seconds = round(time.perf_counter() - t0, 3)
     return result
 
 
 def _run_tasks(todo, out: Path, m: Manifest, digest, preset, options, measure, scheduler, workers, quiet,
-               result: BatchResult, on_result) -> None:
+               result: BatchResult, on_result, *, split: int, split_min_frames: int) -> None:
     from dask.distributed import as_completed
 
     from .task import stabilize_file
@@ -195,7 +199,8 @@ def _run_tasks(todo, out: Path, m: Manifest, digest, preset, options, measure, s
             for p in todo:
                 m.mark_pending(p.item.source, p.item.output, p.fingerprint, digest)
                 f = client.submit(stabilize_file, p.item.source, str(out / p.item.output), preset, options,
-                                  measure=measure, cv_threads=cv_threads, pure=False,
+                                  measure=measure, cv_threads=cv_threads, split=split,
+                                  split_min_frames=split_min_frames, pure=False,
                                   key=f"stabilize-{len(futures)}-{os.path.basename(p.item.source)}")
                 futures[f] = p
             for f in as_completed(futures):

@@ -57,8 +57,28 @@ def _one_line(exc: BaseException) -> str:
     return f"internal error: {type(exc).__name__}: {msg}" if msg else f"internal error: {type(exc).__name__}"
 
 
+def _split_summary(source: str, output: str, preset: str, options: dict[str, Any], segments: int,
+                   min_frames: int) -> dict[str, Any] | None:
+    """The summary of ``source`` stabilized in ``segments`` pieces on the cluster this task
+    runs on, or None where it is shorter than ``min_frames`` (or not a file that can be cut)."""
+    from ..io import probe
+
+    info = probe(source)
+    if not info.frame_count or info.frame_count < min_frames or info.rotation or not os.path.isfile(source):
+        return None
+    from dask.distributed import worker_client
+
+    from .split import stabilize_split
+
+    with worker_client() as client:  # leaves this worker's thread free while the segments run
+        s = stabilize_split(source, output, client, segments=segments, preset=preset, **options)
+    s.pop("plan", None)
+    return s
+
+
 def stabilize_file(source: str, output: str, preset: str, options: dict[str, Any], *,
-                   measure: bool = False, thumbnails: bool = True, cv_threads: int | None = None) -> dict[str, Any]:
+                   measure: bool = False, thumbnails: bool = True, cv_threads: int | None = None,
+                   split: int = 1, split_min_frames: int = 0) -> dict[str, Any]:
     """Stabilize ``source`` into ``output`` (creating its folder) with
     :func:`steadyframe.stabilize`; return what the manifest records.
 
@@ -68,7 +88,11 @@ def stabilize_file(source: str, output: str, preset: str, options: dict[str, Any
     process) and ``thumb_in`` / ``thumb_out`` (JPEG bytes or None).  Any error
     of this input is caught and reported in the result, so one bad file cannot
     stop a batch.  ``cv_threads`` sets OpenCV's thread count in this worker
-    process (1 where a machine runs one worker per core).
+    process (1 where a machine runs one worker per core).  With ``split`` > 1
+    a clip of at least ``split_min_frames`` frames is cut into that many
+    segments stabilized on the cluster's workers
+    (:func:`steadyframe.batch.split.stabilize_split`; this must then run in a
+    Dask task).
     """
     started = time.time()
     res: dict[str, Any] = {"started": started, "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -80,9 +104,10 @@ def stabilize_file(source: str, output: str, preset: str, options: dict[str, Any
         from ..api import stabilize
 
         Path(output).parent.mkdir(parents=True, exist_ok=True)
-        run = stabilize(source, output, preset=preset, measure=measure,
-                        **{k: v for k, v in options.items() if v is not None})
-        s = dict(run.summary)
+        options = {k: v for k, v in options.items() if v is not None}
+        s = _split_summary(source, output, preset, options, split, split_min_frames) if split > 1 else None
+        if s is None:
+            s = dict(stabilize(source, output, preset=preset, measure=measure, **options).summary)
         res.update(status="done", error=None, summary=s, frames=s.get("frames"), fallbacks=s.get("fell_back"))
     except Exception as exc:  # noqa: BLE001 - failure isolation: recorded, never raised
         res.update(status="failed", error=_one_line(exc), summary=None, frames=None, fallbacks=None)
