@@ -198,3 +198,25 @@ def test_default_local_cluster(clips, tmp_path):
     assert (res.done, res.failed) == (2, 0)
     # two inputs named alike (shaky.mp4) keep apart
     assert sorted(p.name for p in (tmp_path / "out").glob("*.mp4")) == ["shaky-2.mp4", "shaky.mp4"]
+
+
+def test_frame_progress_counts_each_written_frame_once():
+    from steadyframe.batch.runner import _Progress
+
+    bar = _Progress(2)
+    events = [{"source": "a", "stage": "analyze", "done": 10, "total": 10},  # analysis: nothing written yet
+              {"source": "a", "stage": "render", "done": 4, "total": 10},
+              (123.0, {"source": "a", "stage": "render", "done": 10, "total": 10}),  # as topics deliver them
+              {"source": "b", "stage": "stabilize", "done": 7, "total": None},
+              {"source": "b", "stage": "stabilize", "done": 7, "total": None}]  # a repeat adds nothing
+    for e in events:
+        bar.on_event(e)
+    assert bar.frames.n == 17
+    bar.close()
+
+
+def test_progress_bars_over_files_and_frames(clips, tmp_path, cluster, monkeypatch, capsys):
+    monkeypatch.setenv("STEADYFRAME_PROGRESS", "1")
+    res = run_batch([clips[0]], tmp_path / "out", scheduler=cluster, quiet=False)
+    err = capsys.readouterr().err
+    assert res.done == 1 and "files: 100%" in err and "frames:" in err

@@ -129,12 +129,44 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, *,
         cluster.close()
 
 
-def _progress(total: int, quiet: bool):
+class _Progress:
+    """Two bars on stderr: files finished, and frames written by the workers (from the events
+    the tasks post while they run: a two-pass run's frames count as they are rendered)."""
+
+    def __init__(self, total: int):
+        from tqdm import tqdm
+
+        self.files = tqdm(total=total, desc="   files", unit="file", file=sys.stderr, dynamic_ncols=True, position=0)
+        self.frames = tqdm(desc="  frames", unit="frame", file=sys.stderr, dynamic_ncols=True, position=1)
+        self._done: dict[tuple[str, str], int] = {}
+
+    def on_event(self, event) -> None:
+        """Handler of the frame events (``client.subscribe_topic``): ``(time, msg)`` or ``msg``."""
+        msg = event[1] if isinstance(event, tuple) and len(event) == 2 else event
+        if not isinstance(msg, dict):
+            return
+        if msg.get("stage") not in ("render", "stabilize"):  # the analysis pass writes nothing yet
+            return
+        key = (msg.get("source", ""), msg.get("stage", ""))
+        done = int(msg.get("done") or 0)
+        step = done - self._done.get(key, 0)
+        if step > 0:
+            self._done[key] = done
+            self.frames.update(step)
+
+    def file_done(self, frames: int, failed: int) -> None:
+        self.files.update(1)
+        self.files.set_postfix(frames=frames, failed=failed, refresh=False)
+
+    def close(self) -> None:
+        self.frames.close()
+        self.files.close()
+
+
+def _progress(total: int, quiet: bool) -> _Progress | None:
     if quiet or total == 0 or (not sys.stderr.isatty() and os.environ.get("STEADYFRAME_PROGRESS") != "1"):
         return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc="   batch", unit="file", file=sys.stderr, dynamic_ncols=True)
+    return _Progress(total)
 
 
 def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *, preset: str = "default",
@@ -193,14 +225,17 @@ def _run_tasks(todo, out: Path, m: Manifest, digest, preset, options, measure, s
     # a local cluster runs one single-threaded worker per core: OpenCV's own threads would oversubscribe it
     cv_threads = 1 if scheduler is None else None
     bar = _progress(len(todo), quiet)
+    topic = f"steadyframe-frames-{os.getpid()}-{time.time_ns()}" if bar is not None else None
     with dask_client(scheduler, workers) as client:
         futures = {}
+        if topic is not None:
+            client.subscribe_topic(topic, bar.on_event)
         try:
             for p in todo:
                 m.mark_pending(p.item.source, p.item.output, p.fingerprint, digest)
                 f = client.submit(stabilize_file, p.item.source, str(out / p.item.output), preset, options,
                                   measure=measure, cv_threads=cv_threads, split=split,
-                                  split_min_frames=split_min_frames, pure=False,
+                                  split_min_frames=split_min_frames, progress_topic=topic, pure=False,
                                   key=f"stabilize-{len(futures)}-{os.path.basename(p.item.source)}")
                 futures[f] = p
             for f in as_completed(futures):
@@ -218,13 +253,15 @@ def _run_tasks(todo, out: Path, m: Manifest, digest, preset, options, measure, s
                     result.failed += 1
                     result.failures.append((p.item.source, res.get("error") or ""))
                 if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(frames=result.frames, failed=result.failed, refresh=False)
+                    bar.file_done(result.frames, result.failed)
                 if on_result is not None:
                     on_result(p.item, res)
         except BaseException:
             client.cancel(list(futures))
             raise
         finally:
+            if topic is not None:
+                with contextlib.suppress(Exception):
+                    client.unsubscribe_topic(topic)
             if bar is not None:
                 bar.close()

@@ -76,9 +76,32 @@ def _split_summary(source: str, output: str, preset: str, options: dict[str, Any
     return s
 
 
+def _frame_reporter(topic: str | None, source: str):
+    """A ``progress(stage, done, total)`` callback that posts the frames done on this file to
+    the Dask event ``topic`` (at most about 4 times a second), or None without a topic or a worker."""
+    if topic is None:
+        return None
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    last = [0.0]
+
+    def progress(stage: str, done: int, total) -> None:
+        now = time.monotonic()
+        if now - last[0] >= 0.25 or (total and done >= total):
+            last[0] = now
+            worker.log_event(topic, {"source": source, "stage": stage, "done": int(done),
+                                     "total": int(total) if total else None})
+
+    return progress
+
+
 def stabilize_file(source: str, output: str, preset: str, options: dict[str, Any], *,
                    measure: bool = False, thumbnails: bool = True, cv_threads: int | None = None,
-                   split: int = 1, split_min_frames: int = 0) -> dict[str, Any]:
+                   split: int = 1, split_min_frames: int = 0, progress_topic: str | None = None) -> dict[str, Any]:
     """Stabilize ``source`` into ``output`` (creating its folder) with
     :func:`steadyframe.stabilize`; return what the manifest records.
 
@@ -92,7 +115,8 @@ def stabilize_file(source: str, output: str, preset: str, options: dict[str, Any
     a clip of at least ``split_min_frames`` frames is cut into that many
     segments stabilized on the cluster's workers
     (:func:`steadyframe.batch.split.stabilize_split`; this must then run in a
-    Dask task).
+    Dask task).  With ``progress_topic``, the frames done are posted to that
+    Dask event topic as ``{"source", "stage", "done", "total"}``.
     """
     started = time.time()
     res: dict[str, Any] = {"started": started, "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -107,7 +131,8 @@ def stabilize_file(source: str, output: str, preset: str, options: dict[str, Any
         options = {k: v for k, v in options.items() if v is not None}
         s = _split_summary(source, output, preset, options, split, split_min_frames) if split > 1 else None
         if s is None:
-            s = dict(stabilize(source, output, preset=preset, measure=measure, **options).summary)
+            s = dict(stabilize(source, output, preset=preset, measure=measure,
+                               progress=_frame_reporter(progress_topic, source), **options).summary)
         res.update(status="done", error=None, summary=s, frames=s.get("frames"), fallbacks=s.get("fell_back"))
     except Exception as exc:  # noqa: BLE001 - failure isolation: recorded, never raised
         res.update(status="failed", error=_one_line(exc), summary=None, frames=None, fallbacks=None)
