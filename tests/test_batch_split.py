@@ -125,3 +125,20 @@ def test_batch_splits_long_files_only(long_clip, tmp_path, client):
     with sqlite3.connect(tmp_path / "out2" / MANIFEST_NAME) as db:
         (summary,) = db.execute("SELECT summary FROM files").fetchone()
     assert res.done == 1 and "segments" not in json.loads(summary)
+
+
+def _pixels(path):
+    with av.open(str(path)) as c:
+        return np.stack([f.to_ndarray(format="bgr24") for f in c.decode(video=0)])
+
+
+@pytest.mark.parametrize("border", ["crop", "fill"])
+def test_split_pictures_equal_a_single_run_losslessly(long_clip, tmp_path, client, border):
+    """Rendered losslessly, every output picture is the single run's, also where the fill
+    border composes frames from neighbours on the other side of a seam."""
+    opts = dict(channel="orb", border=border, codec="ffv1")
+    steadyframe.stabilize(long_clip, tmp_path / "single.mkv", **opts)
+    stabilize_split(long_clip, tmp_path / "split.mkv", client, segments=4, **opts)
+    a, b = _pixels(tmp_path / "single.mkv"), _pixels(tmp_path / "split.mkv")
+    assert a.shape == b.shape == (N, H, W, 3)
+    assert np.array_equal(a, b)

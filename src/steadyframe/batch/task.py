@@ -64,7 +64,14 @@ def _split_summary(source: str, output: str, preset: str, options: dict[str, Any
     from ..io import probe
 
     info = probe(source)
-    if not info.frame_count or info.frame_count < min_frames or info.rotation or not os.path.isfile(source):
+    if info.rotation or not os.path.isfile(source):
+        return None
+    n = info.frame_count
+    if n is None:  # the container does not say: count the packets
+        from .split import index_clip
+
+        n = len(index_clip(source).pts)
+    if n < min_frames:
         return None
     from dask.distributed import worker_client
 
