@@ -17,7 +17,8 @@ W, H, N, GOP = 192, 108, 60, 10
 
 
 def _write(path, clip, gop=GOP):
-    """h264 with a keyframe every ``gop`` frames, and 2 s of AAC audio (a 440 Hz tone)."""
+    """h264 with a keyframe every ``gop`` frames, and 3 s of AAC audio (a 440 Hz tone: longer
+    than the 2 s of video)."""
     with av.open(str(path), "w") as c:
         v = c.add_stream("libx264", rate=30)
         v.width, v.height, v.pix_fmt = W, H, "yuv420p"
@@ -29,7 +30,7 @@ def _write(path, clip, gop=GOP):
                 c.mux(p)
         for p in v.encode():
             c.mux(p)
-        t = np.arange(48000 * 2) / 48000.0
+        t = np.arange(48000 * 3) / 48000.0
         tone = (0.3 * np.sin(2 * np.pi * 440 * t)).astype(np.float32)
         for i in range(0, len(tone), 1024):
             fr = av.AudioFrame.from_ndarray(tone[None, i:i + 1024], format="fltp", layout="mono")
@@ -69,11 +70,17 @@ def _corner_error(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _stream(path):
+    """(frame times, audio codec, audio end in s)."""
     with av.open(str(path)) as c:
         frames = [f.pts for f in c.decode(video=0)]
-        audio = c.streams.audio[0].codec_context.name if c.streams.audio else None
         tb = c.streams.video[0].time_base
-    return [p * tb for p in frames], audio
+    with av.open(str(path)) as c:
+        audio, end = None, None
+        if c.streams.audio:
+            a = c.streams.audio[0]
+            audio = a.codec_context.name
+            end = max(float((p.pts + p.duration) * a.time_base) for p in c.demux(a) if p.size)
+    return [p * tb for p in frames], audio, end
 
 
 def test_split_points_start_at_keyframes_and_cover_the_clip(long_clip):
@@ -96,10 +103,12 @@ def test_split_run_matches_a_single_run(long_clip, tmp_path, client, channel, an
     assert plan.correction.shape == single.plan.correction.shape == (N, 3, 3)
     assert _corner_error(plan.correction, single.plan.correction) < 0.01
     # the same frames at the same times, and the audio kept
-    times, audio = _stream(tmp_path / "split.mp4")
-    ref_times, ref_audio = _stream(tmp_path / "single.mp4")
+    times, audio, audio_end = _stream(tmp_path / "split.mp4")
+    ref_times, ref_audio, ref_audio_end = _stream(tmp_path / "single.mp4")
     assert times == ref_times and len(times) == N
+    # the audio kept, cut where the video ends (2 s), as in the single run
     assert audio == ref_audio == "aac"
+    assert abs(audio_end - ref_audio_end) <= 1024 / 48000 + 1e-6 and audio_end < 2.1
     assert not list(tmp_path.glob(".split*"))  # segment files removed
 
 

@@ -202,7 +202,8 @@ def join_segments(parts: list[str], dst: str, *, first_pts: list[int], time_base
     """Remux the video packets of the segment files ``parts`` (in order) into ``dst``,
     without re-encoding, each part shifted so its first frame keeps the source pts
     ``first_pts[i]`` (in ``time_base``); copy the first audio stream of ``audio_from``
-    when the container takes its codec.  Returns ``"copy"`` or None (no audio)."""
+    when the container takes its codec, up to the end of the last frame.  Returns
+    ``"copy"`` or None (no audio)."""
     import av
 
     tmp = str(Path(dst).with_name(f".{Path(dst).name}.part{Path(dst).suffix}"))
@@ -223,6 +224,7 @@ def join_segments(parts: list[str], dst: str, *, first_pts: list[int], time_base
                     ai = audio_in.streams.audio[0]
                     if ai.codec_context.name in out.supported_codecs:
                         ao = out.add_stream_from_template(ai)
+            end = None  # where the video ends (s): audio beyond it is dropped, as a single run drops it
             for c, p0 in zip(ins, first_pts):
                 vs = c.streams.video[0]
                 packets = [pk for pk in c.demux(vs) if pk.size]
@@ -230,11 +232,13 @@ def join_segments(parts: list[str], dst: str, *, first_pts: list[int], time_base
                 for pk in packets:
                     pk.pts += shift
                     pk.dts = pk.dts + shift if pk.dts is not None else None
+                    stop = (pk.pts + (pk.duration or 0)) * vs.time_base
+                    end = stop if end is None else max(end, stop)
                     pk.stream = vo
                     out.mux(pk)
             if ao is not None:
                 for pk in audio_in.demux(ai):
-                    if pk.size:
+                    if pk.size and not (end is not None and pk.pts is not None and pk.pts * ai.time_base >= end):
                         pk.stream = ao
                         out.mux(pk)
         finally:
