@@ -220,3 +220,39 @@ def test_progress_bars_over_files_and_frames(clips, tmp_path, cluster, monkeypat
     res = run_batch([clips[0]], tmp_path / "out", scheduler=cluster, quiet=False)
     err = capsys.readouterr().err
     assert res.done == 1 and "files: 100%" in err and "frames:" in err
+
+
+def test_an_interrupted_batch_keeps_what_it_finished(clips, tmp_path):
+    """Ctrl-C (SIGINT) in the middle: exit status 130, every finished file stays recorded,
+    and --resume does only the rest."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    src = tmp_path / "in"
+    src.mkdir()
+    for i in range(6):
+        shutil.copy(clips[i % 3], src / f"clip{i}.mp4")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "steadyframe", "batch", str(src), "--out", str(out), "--workers", "1", "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+    def done_rows():
+        try:
+            with sqlite3.connect(out / MANIFEST_NAME, timeout=5) as db:
+                return {r[0] for r in db.execute("SELECT input FROM files WHERE status = 'done'")}
+        except sqlite3.Error:
+            return set()
+
+    deadline = time.monotonic() + 90
+    while not done_rows() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    finished = done_rows()
+    assert finished  # at least the first file was recorded before the interrupt
+    if len(finished) < 6:  # interrupted in time (else it had finished everything: nothing to check)
+        assert proc.returncode == 130
+    res = run_batch([src], out, workers=1, resume=True)
+    assert res.skipped == len(finished) and res.done == 6 - len(finished) and res.failed == 0
