@@ -24,7 +24,7 @@ __all__ = ["COLUMNS", "report_rows", "write_report"]
 COLUMNS: tuple[str, ...] = (
     "input", "output", "status", "error", "frames", "fallbacks", "seconds", "fps", "motion_intensity",
     "mean_displacement_px", "roughness_in_px", "roughness_out_px", "hf_jitter_in_px", "hf_jitter_out_px",
-    "mean_zoom", "max_zoom", "cropped_pct_mean", "border", "channel")
+    "mean_zoom", "max_zoom", "cropped_pct_mean", "filled_pct_mean", "border", "channel")
 
 
 def _border(preset: str, options_json: str) -> str | None:
@@ -49,7 +49,8 @@ def _row(r, borders: dict[str, str | None]) -> dict[str, Any]:
         "roughness_out_px": s.get("roughness_out_px") if measured else s.get("path_roughness_out_px"),
         "hf_jitter_in_px": s.get("hf_jitter_in_px"), "hf_jitter_out_px": s.get("hf_jitter_out_px"),
         "mean_zoom": s.get("mean_zoom"), "max_zoom": s.get("max_zoom"),
-        "cropped_pct_mean": s.get("cropped_pct_mean"), "border": borders.get(r["settings"]), "channel": s.get("channel"),
+        "cropped_pct_mean": s.get("cropped_pct_mean"), "filled_pct_mean": s.get("filled_pct_mean"),
+        "border": borders.get(r["settings"]), "channel": s.get("channel"),
         "_thumb_in": r["thumb_in"], "_thumb_out": r["thumb_out"],
     }
 
@@ -91,7 +92,7 @@ def write_report(out_dir: str | os.PathLike, *, html_path: str | os.PathLike | N
     pending = len(rows) - done - failed
     frames = sum(int(r["frames"] or 0) for r in rows)
     head = ["recording", "before", "after", "status", "motion", "shake in → out (px/frame²)",
-            "jitter in → out (px)", "border", "zoom mean / max", "cropped %", "frames", "fallbacks", "time (s)", "error"]
+            "jitter in → out (px)", "border", "zoom mean / max", "cropped % / filled %", "frames", "fallbacks", "time (s)", "error"]
     body = []
     for r in rows:
         shake = "" if r["roughness_in_px"] is None else f"{r['roughness_in_px']} → {_cell(r['roughness_out_px'])}"
@@ -101,7 +102,7 @@ def write_report(out_dir: str | os.PathLike, *, html_path: str | os.PathLike | N
                  f"<td>{_img(r['_thumb_in'], 'before')}</td>", f"<td>{_img(r['_thumb_out'], 'after')}</td>",
                  f"<td>{_cell(r['status'])}</td>", f"<td>{_cell(r['motion_intensity'])}</td>",
                  f'<td class="n">{_cell(shake)}</td>', f'<td class="n">{_cell(jit)}</td>',
-                 f"<td>{_cell(r['border'])}</td>", f'<td class="n">{_cell(zoom)}</td>', f'<td class="n">{_cell(r["cropped_pct_mean"])}</td>',
+                 f"<td>{_cell(r['border'])}</td>", f'<td class="n">{_cell(zoom)}</td>', f'<td class="n">{_cell(r["cropped_pct_mean"] if r["filled_pct_mean"] is None else r["filled_pct_mean"])}</td>',
                  f'<td class="n">{_cell(r["frames"])}</td>', f'<td class="n">{_cell(r["fallbacks"])}</td>',
                  f'<td class="n">{_cell(r["seconds"])}</td>', f'<td class="err">{_cell(r["error"])}</td>']
         body.append(f'<tr class="{_cell(r["status"])}">' + "".join(cells) + "</tr>")
