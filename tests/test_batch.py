@@ -93,6 +93,13 @@ def test_include_exclude_and_list_files(mission, tmp_path):
         collect_inputs([tmp_path / "nowhere"])
     with pytest.raises(InputError, match="no input video"):
         collect_inputs([mission], include=["*.avi"])
+    with pytest.raises(InputError, match="output folder cannot be an input folder"):
+        collect_inputs([mission], out_dir=mission)
+    # an output folder inside an input folder is not searched
+    (mission / "stabilized").mkdir()
+    shutil.copy(mission / "day1" / "cam.mp4", mission / "stabilized" / "cam.mp4")
+    assert len(collect_inputs([mission], out_dir=mission / "stabilized")) == 4
+    assert len(collect_inputs([mission])) == 5
 
 
 def test_fingerprint_and_settings_hash(tmp_path):
@@ -160,6 +167,11 @@ def test_batch_stabilizes_good_files_records_bad_ones_and_resumes(mission, tmp_p
     doc = json.loads(capsys.readouterr().out)
     assert (doc["done"], doc["failed"], doc["skipped"]) == (0, 0, 4)
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.mp4")} == mtimes
+
+    # asked to retry the failures: only the broken file is tried again (and fails again)
+    assert main(args + ["--json", "--resume", "--retry-failed"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert (doc["done"], doc["failed"], doc["skipped"]) == (0, 1, 3)
 
     # a changed recording, and one left pending by an interrupted run, are redone; nothing else
     shutil.copy(mission / "day2" / "cam.mov", mission / "day1" / "cam.mp4")

@@ -48,6 +48,8 @@ def add_parsers(sub) -> None:
                    help="container of the outputs (default: %(default)s)")
     b.add_argument("--resume", action="store_true",
                    help="skip files already finished with the same content and settings")
+    b.add_argument("--retry-failed", action="store_true",
+                   help="with --resume, stabilize again the files that failed before")
     b.add_argument("--dry-run", action="store_true", help="list what would be done, write nothing")
     b.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: one per core)")
@@ -81,7 +83,8 @@ def _cmd_batch(args) -> int:
         raise OptionError("--split must be at least 1 and --split-min-frames at least 2")
     opts = {k: v for k, v in pipeline_options(args).items() if v is not None}
     common = dict(preset=args.preset, options=opts, include=args.include, exclude=args.exclude,
-                  container=args.container, resume=args.resume, measure=args.measure)
+                  container=args.container, resume=args.resume, measure=args.measure,
+                  retry_failed=args.retry_failed)
     if args.dry_run:
         planned, digest = plan_batch(args.inputs, args.out, **common)
         todo = [p for p in planned if not p.skip]

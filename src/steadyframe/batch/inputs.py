@@ -104,6 +104,8 @@ def collect_inputs(inputs: Sequence[str | os.PathLike], *, include: Sequence[str
     found: list[tuple[Path, str]] = []  # (source, wanted relative output stem path incl. source name)
     for p in _expand([os.fspath(a) for a in inputs]):
         if p.is_dir():
+            if skip is not None and p.resolve() == skip:
+                raise InputError(f"{p}: the output folder cannot be an input folder (outputs would replace inputs)")
             found.extend(_walk(p, include, exclude, skip))
         elif p.is_file():
             found.append((p, p.name))

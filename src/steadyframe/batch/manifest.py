@@ -126,9 +126,10 @@ class Manifest:
         """The row of input ``source`` (an absolute path), or None."""
         return self._db.execute("SELECT * FROM files WHERE input = ?", (source,)).fetchone()
 
-    def is_finished(self, source: str, fp: Fingerprint, digest: str, out_dir: str | os.PathLike) -> bool:
+    def is_finished(self, source: str, fp: Fingerprint, digest: str, out_dir: str | os.PathLike, *,
+                    failed: bool = True) -> bool:
         """Whether ``source`` with this fingerprint was already run with settings ``digest``:
-        done (and its output is still there) or failed (it would fail the same way)."""
+        done (and its output is still there) or, with ``failed``, failed (it would fail the same way)."""
         row = self.get(source)
         if row is None or row["settings"] != digest:
             return False
@@ -136,7 +137,7 @@ class Manifest:
             return False
         if row["status"] == "done":
             return (Path(out_dir) / row["output"]).is_file()
-        return row["status"] == "failed"
+        return failed and row["status"] == "failed"
 
     def mark_pending(self, source: str, output: str, fp: Fingerprint, digest: str) -> None:
         """Record that ``source`` was submitted (its previous results are dropped)."""

@@ -19,7 +19,7 @@ from typing import Any, Callable, Iterator, Sequence
 
 from ..types import SteadyframeError
 from .inputs import BatchItem, collect_inputs
-from .manifest import Fingerprint, Manifest, fingerprint, settings_hash
+from .manifest import MANIFEST_NAME, Fingerprint, Manifest, fingerprint, settings_hash
 
 __all__ = ["SchedulerError", "PlannedItem", "BatchResult", "plan_batch", "run_batch"]
 
@@ -56,11 +56,13 @@ class BatchResult:
 
 def plan_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *, preset: str = "default",
                options: dict[str, Any] | None = None, include: Sequence[str] = (), exclude: Sequence[str] = (),
-               container: str = "mp4", resume: bool = False, measure: bool = False) -> tuple[list[PlannedItem], str]:
+               container: str = "mp4", resume: bool = False, measure: bool = False,
+               retry_failed: bool = False) -> tuple[list[PlannedItem], str]:
     """The batch's items and its settings hash, writing nothing.
 
     With ``resume``, items the manifest in ``out_dir`` shows finished with the
-    same fingerprint and settings are marked ``skip``.  Raises
+    same fingerprint and settings are marked ``skip`` (those that failed too, unless
+    ``retry_failed``).  Raises
     :class:`~steadyframe.types.InputError` (no inputs, a missing path) and
     :class:`~steadyframe.types.OptionError` (bad settings) before any work.
     """
@@ -73,11 +75,12 @@ def plan_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, 
             planned.append(PlannedItem(it, fingerprint(it.source)))
         except OSError as e:
             planned.append(PlannedItem(it, None, error=f"{it.source}: cannot read ({e.strerror or e})"))
-    manifest_path = Path(out_dir) / "steadyframe-batch.sqlite"
+    manifest_path = Path(out_dir) / MANIFEST_NAME
     if resume and manifest_path.is_file():
         with Manifest(out_dir, create=False) as m:
             for p in planned:
-                if p.fingerprint is not None and m.is_finished(p.item.source, p.fingerprint, digest, out_dir):
+                if p.fingerprint is not None and m.is_finished(p.item.source, p.fingerprint, digest, out_dir,
+                                                               failed=not retry_failed):
                     p.skip = True
     return planned, digest
 
@@ -171,7 +174,7 @@ def _progress(total: int, quiet: bool) -> _Progress | None:
 
 def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *, preset: str = "default",
               options: dict[str, Any] | None = None, include: Sequence[str] = (), exclude: Sequence[str] = (),
-              container: str = "mp4", resume: bool = False, measure: bool = False,
+              container: str = "mp4", resume: bool = False, measure: bool = False, retry_failed: bool = False,
               scheduler: str | None = None, workers: int | None = None, quiet: bool = True,
               split: int = 1, split_min_frames: int = 9000,
               on_result: Callable[[BatchItem, dict], None] | None = None) -> BatchResult:
@@ -180,7 +183,7 @@ def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *
 
     A file that fails is recorded with its one-line error and the batch goes
     on.  With ``resume``, files already finished with the same fingerprint and
-    settings are skipped.  On an interrupt (Ctrl-C) the submitted work is
+    settings are skipped (failed ones too, unless ``retry_failed``).  On an interrupt (Ctrl-C) the submitted work is
     cancelled and everything finished so far stays recorded.  ``options`` are
     flat settings, as for :func:`steadyframe.stabilize`.  With ``split`` > 1,
     files of at least ``split_min_frames`` frames are cut into ``split``
@@ -188,9 +191,10 @@ def run_batch(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *
     """
     options = {k: v for k, v in (options or {}).items() if v is not None}
     planned, digest = plan_batch(inputs, out_dir, preset=preset, options=options, include=include,
-                                 exclude=exclude, container=container, resume=resume, measure=measure)
+                                 exclude=exclude, container=container, resume=resume, measure=measure,
+                                 retry_failed=retry_failed)
     out = Path(out_dir)
-    result = BatchResult(str(out), str(out / "steadyframe-batch.sqlite"))
+    result = BatchResult(str(out), str(out / MANIFEST_NAME))
     t0 = time.perf_counter()
     with Manifest(out) as m:
         m.record_settings(digest, preset, options)
