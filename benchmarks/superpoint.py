@@ -34,9 +34,20 @@ rows the ``aliked`` extra.
    handheld-medium clip (``--e2e-frames``, h264 in and out) for klt, superpoint
    plain and hybrid (torch and ONNX): fps and residual jitter against the
    ideal clip, and the jitter of each mode relative to plain superpoint (the
-   hybrid mode should stay within 10 % of it).
+   hybrid mode should stay within 10 % of it).  "plain" rows run the network
+   on every frame (``hybrid_interval=0``).
 
-Ends with the three tables in Markdown.
+4. **Defaults** (``--defaults``: only this section, no PyTorch needed):
+   ``stabilize`` on a synthetic 640x360 handheld-medium panning clip
+   (``--defaults-frames``) with the ORB channel, ``--channel superpoint`` at its
+   defaults (ONNX runtime, hybrid keyframe every 5 frames), and the
+   alternatives (network on every frame, at the analysis width and at
+   ``deep_width`` 256; keyframe every 10 frames).  Each repeat
+   (``--repeat``) runs every variant once in a rotated order; the table gives
+   the median fps end to end (and its range), the residual jitter against the
+   ideal clip and its change relative to ORB's.
+
+Ends with the tables in Markdown.
 """
 
 from __future__ import annotations
@@ -225,6 +236,44 @@ def bench_e2e(args, modes):
     return out
 
 
+#: (label, stabilize options) of the defaults section; the first is the reference.
+DEFAULT_VARIANTS = (
+    ("orb", {"channel": "orb"}),
+    ("superpoint (defaults)", {"channel": "superpoint"}),
+    ("superpoint every frame", {"channel": "superpoint", "hybrid_interval": 0}),
+    ("superpoint every frame, deep_width=256", {"channel": "superpoint", "hybrid_interval": 0, "deep_width": 256}),
+    ("superpoint keyframe every 10", {"channel": "superpoint", "hybrid_interval": 10}),
+)
+
+
+def bench_defaults(args, variants=DEFAULT_VARIANTS) -> dict:
+    """End-to-end fps (each repeat runs every variant once, rotated) and residual jitter
+    of ``stabilize`` on a 640x360 synthetic clip; the first variant is the reference."""
+    import tempfile
+
+    from steadyframe.api import stabilize
+    from steadyframe.bench import SynthSpec, residual_jitter_files
+
+    spec = SynthSpec(size=(640, 360), n_frames=args.defaults_frames, jitter="handheld", intensity="medium",
+                     path="pan", seed=5)
+    clip = C.synth_clip(spec)
+    fps = {label: [] for label, _ in variants}
+    jitter = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        order = list(variants)
+        for rep in range(args.repeat):
+            for label, opts in order[rep % len(order):] + order[:rep % len(order)]:
+                dst = os.path.join(tmp, f"{len(jitter)}-{abs(hash(label))}.mp4")
+                t0 = time.perf_counter()
+                r = stabilize(str(clip["shaky"]), dst, **opts)
+                fps[label].append(r.summary["frames_out"] / (time.perf_counter() - t0))
+                if label not in jitter:
+                    jitter[label] = float(residual_jitter_files(dst, str(clip["ideal"])).rms_px)
+                print(f"  {label:40s} {fps[label][-1]:6.2f} fps  jitter {jitter[label]:.3f} px", flush=True)
+    return {label: {"fps": C.median(fps[label]), "fps_all": fps[label], "jitter_px": jitter[label]}
+            for label, _ in variants}
+
+
 def _tables(res) -> str:
     def f(x, d=2):
         return "-" if x is None else f"{x:.{d}f}"
@@ -250,6 +299,14 @@ def _tables(res) -> str:
         for k, r in res["e2e"].items():
             ratio = r["jitter_px"] / base if base else None
             lines.append(f"| {k} | {f(r['fps'])} | {f(r['jitter_px'], 3)} | {f(ratio)} | {r['fell_back']} |")
+    if "defaults" in res:
+        lines += ["", f"Defaults, end to end (`stabilize`, 640x360 handheld medium pan, {res['defaults_frames']} "
+                  f"frames, h264 in/out, median of {res['repeat']} repeats):", "",
+                  "| variant | fps | range | residual jitter px | jitter vs ORB |", "|---|---|---|---|---|"]
+        base = next(iter(res["defaults"].values()))["jitter_px"]
+        for k, r in res["defaults"].items():
+            lines.append(f"| {k} | {f(r['fps'], 1)} | {C.spread(r['fps_all'])} | {f(r['jitter_px'], 3)} | "
+                         f"{100 * (r['jitter_px'] / base - 1):+.1f} % |")
     return "\n".join(lines)
 
 
@@ -269,7 +326,21 @@ def main(argv=None) -> int:
     p.add_argument("--skip-speed", action="store_true", help="skip the speed test")
     p.add_argument("--skip-e2e", action="store_true", help="skip the end-to-end runs")
     p.add_argument("--json", default="", help="also write the raw results here")
+    p.add_argument("--defaults", action="store_true",
+                   help="only the defaults section (end to end on 640x360; no PyTorch needed)")
+    p.add_argument("--defaults-frames", type=int, default=150, help="frames of the defaults clip (default 150)")
+    p.add_argument("--repeat", type=int, default=2, help="repeats of the defaults section (default 2)")
     args = p.parse_args(argv)
+    if args.defaults:
+        res = {"load_average": os.getloadavg(), "defaults_frames": args.defaults_frames, "repeat": args.repeat}
+        print(f"defaults, end to end on 640x360, load average {os.getloadavg()[0]:.1f}:")
+        res["defaults"] = bench_defaults(args)
+        print(_tables(res))
+        print(f"\nCommand: `{C.command(__name__, argv)}`")
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(res, fh, indent=1)
+        return 0
     try:
         import torch
     except ImportError:
@@ -294,13 +365,15 @@ def main(argv=None) -> int:
     if not args.skip_speed:
         print("speed, 640x480 frames (analysis width 400):")
         modes = [("orb", "orb", {}), ("sift", "sift", {}), ("akaze", "akaze", {}), ("klt", "klt", {}),
-                 ("superpoint", "superpoint", {}),
-                 ("superpoint deep_width=320", "superpoint", {"deep_width": 320}),
+                 ("superpoint", "superpoint", {"hybrid_interval": 0}),
+                 ("superpoint deep_width=320", "superpoint", {"hybrid_interval": 0, "deep_width": 320}),
                  (f"superpoint hybrid N={args.interval}", "superpoint", {"hybrid_interval": args.interval})]
         if have_onnx:
-            modes += [("superpoint onnx", "superpoint", {"deep_runtime": "onnx"}),
-                      ("superpoint onnx deep_width=320", "superpoint", {"deep_runtime": "onnx", "deep_width": 320}),
-                      ("superpoint onnx deep_width=256", "superpoint", {"deep_runtime": "onnx", "deep_width": 256}),
+            modes += [("superpoint onnx", "superpoint", {"deep_runtime": "onnx", "hybrid_interval": 0}),
+                      ("superpoint onnx deep_width=320", "superpoint",
+                       {"deep_runtime": "onnx", "hybrid_interval": 0, "deep_width": 320}),
+                      ("superpoint onnx deep_width=256", "superpoint",
+                       {"deep_runtime": "onnx", "hybrid_interval": 0, "deep_width": 256}),
                       (f"superpoint onnx hybrid N={args.interval}", "superpoint",
                        {"deep_runtime": "onnx", "hybrid_interval": args.interval})]
         if have_aliked:
@@ -309,10 +382,10 @@ def main(argv=None) -> int:
         res["speed"] = bench_speed(args, modes)
     if not args.skip_e2e:
         print("end to end, stabilize():")
-        e2e = [("klt (default)", {}), ("superpoint", dict(channel="superpoint", **sp)),
+        e2e = [("klt (default)", {}), ("superpoint", dict(channel="superpoint", hybrid_interval=0, **sp)),
                (f"superpoint hybrid N={args.interval}", dict(channel="superpoint", hybrid_interval=args.interval, **sp))]
         if have_onnx:
-            e2e += [("superpoint onnx", dict(channel="superpoint", deep_runtime="onnx", **sp)),
+            e2e += [("superpoint onnx", dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=0, **sp)),
                     (f"superpoint onnx hybrid N={args.interval}",
                      dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=args.interval, **sp))]
         res["e2e"] = bench_e2e(args, e2e)

@@ -157,7 +157,7 @@ class ChannelConfig:
     nms_radius: float = 4.0
     nms_threshold: float = 0.1
     weights: str = ""
-    hybrid_interval: int = 0
+    hybrid_interval: int = 5
     deep_threshold: float = 0.0
     deep_width: int = 0
     deep_runtime: str = "onnx"

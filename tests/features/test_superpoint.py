@@ -230,6 +230,28 @@ def test_pair_and_hybrid_contract():
     assert ch.keyframes == 0 and len(ch.step(g)) == 0
 
 
+def test_default_is_hybrid_every_fifth_frame_and_zero_runs_the_network_on_every_frame():
+    """At its defaults the channel runs the network on a keyframe every 5 frames
+    and tracks in between; ``hybrid_interval=0`` matches descriptors on every frame.
+    Both recover a known 2 px/frame pan."""
+    g = _photo(320, 240, "camera")
+    frames = [np.ascontiguousarray(np.roll(g, 2 * i, axis=1)[:, 40:280]) for i in range(11)]
+    assert ChannelConfig(name="superpoint").hybrid_interval == 5
+    for interval, keyframes in ((None, 3), (0, 0)):    # None: the default; keyframes 0, 5, 10
+        kw = {} if interval is None else {"hybrid_interval": interval}
+        ch = _channel(deep_threshold=0.0, **kw)
+        calls = []
+        net = ch._run
+        ch._run = lambda x, net=net: calls.append(1) or net(x)
+        assert len(ch.step(frames[0])) == 0
+        for f in frames[1:]:
+            c = ch.step(f)
+            assert len(c) > 50
+            np.testing.assert_allclose(np.median(c.dst - c.src, axis=0), (2, 0), atol=0.1)
+        assert ch.keyframes == keyframes
+        assert len(calls) == (keyframes or len(frames))
+
+
 def test_magicleap_layout_loads(tmp_path):
     torch = pytest.importorskip("torch")
     from steadyframe.features.superpoint._net import SuperPointNet, load_weights
