@@ -26,7 +26,10 @@
   (``refine_window`` 15 px, moves over ``refine_max_shift`` 6 px dropped).  For unit vectors
   ``|a - b|^2 = 2 - 2 cos(a, b)``, so nearest by L2 is nearest by cosine
   similarity.
-* Hybrid mode (``cfg.hybrid_interval = N > 0``): the network runs on a
+* Hybrid mode (``cfg.hybrid_interval = N > 0``; the default is N = 5, which
+  runs end to end about five times as fast as the network on every frame with
+  the same residual jitter, see docs/benchmarks.md; ``0`` runs the network on
+  every frame and matches descriptors): the network runs on a
   keyframe every N frames; in between, the keyframe's keypoints are tracked
   frame to frame by the ``klt`` channel's tracker (pyramidal LK +
   forward-backward check, :meth:`~steadyframe.features.klt.KltChannel.track`).  When fewer than ``min(klt_min_tracks, half the keyframe's
