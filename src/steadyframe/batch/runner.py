@@ -106,7 +106,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, *,
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:  # pragma: no cover - a dependency of the package
-        raise SchedulerError("steadyframe batch needs Dask distributed: pip install 'dask[distributed]'") from None
+        raise SchedulerError("steadyframe batch needs Dask distributed: pip install 'steadyframe[batch]'") from None
     if scheduler:
         _quiet_dask_logs()
         try:
