@@ -26,6 +26,17 @@ residual jitter of each output against the ideal (unshaken) clip
 (``steadyframe.bench.jitter.residual_jitter_files``, RMS of the
 high-frequency misalignment in pixels).  The machine may be shared: only the
 ratios within one repeat are meaningful, the seconds are indicative.
+
+Two other tables, each instead of the comparison, on the first size:
+
+* ``--codec-threads``: ``stabilize(..., border="black")`` with the decoder's and
+  the encoder's thread counts left to FFmpeg/libx264 (the default) or fixed
+  (``steadyframe.io._sources.DECODER_THREADS``, ``_writer.ENCODER_THREADS``):
+  wall and CPU seconds (``getrusage``) and their ratios to the automatic
+  setting within each repeat.
+* ``--analysis-cost``: ``MotionAnalyzer.analyze`` alone over the decoded luma
+  planes (no decoding or encoding timed), for analysis widths and point
+  budgets: ms per frame and the ratio to the default within each repeat.
 """
 
 from __future__ import annotations
@@ -79,6 +90,72 @@ def configs(crf: int, preset: str):
     ]
 
 
+THREAD_SETTINGS = (("automatic / automatic", 0, 0), ("2 / automatic", 2, 0), ("automatic / 2", 0, 2),
+                   ("2 / 2", 2, 2))
+
+ANALYSIS_SETTINGS = (("default", {}), ("analysis_width=320", {"analysis_width": 320}),
+                     ("max_keypoints=300", {"max_keypoints": 300}), ("max_keypoints=150", {"max_keypoints": 150}),
+                     ("analysis_width=320, max_keypoints=300", {"analysis_width": 320, "max_keypoints": 300}))
+
+
+def _rotated(items, rep):
+    items = list(items)
+    k = rep % len(items)
+    return items[k:] + items[:k]
+
+
+def codec_threads(src, a, tmp: Path, log) -> str:
+    """The codec-threading table (see the module's docstring)."""
+    import resource
+
+    import steadyframe.io._sources as sources
+    import steadyframe.io._writer as writer
+
+    wall = {n: [] for n, *_ in THREAD_SETTINGS}
+    cpu = {n: [] for n, *_ in THREAD_SETTINGS}
+    keep = sources.DECODER_THREADS, writer.ENCODER_THREADS
+    try:
+        _ours(src, tmp / "warm.mp4", a.crf, a.preset, border="black")
+        for rep in range(a.repeat):
+            for name, dec, enc in _rotated(THREAD_SETTINGS, rep):
+                sources.DECODER_THREADS, writer.ENCODER_THREADS = dec, enc
+                r0 = resource.getrusage(resource.RUSAGE_SELF)
+                wall[name].append(_ours(src, tmp / "threads.mp4", a.crf, a.preset, border="black"))
+                r1 = resource.getrusage(resource.RUSAGE_SELF)
+                cpu[name].append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+                log(f"threads {name}: {wall[name][-1]:.2f} s")
+    finally:
+        sources.DECODER_THREADS, writer.ENCODER_THREADS = keep
+    ref = THREAD_SETTINGS[0][0]
+    rows = [[n, C.median(wall[n]), C.median([x / y for x, y in zip(wall[n], wall[ref])]),
+             C.median(cpu[n]), C.median([x / y for x, y in zip(cpu[n], cpu[ref])])] for n, *_ in THREAD_SETTINGS]
+    return C.table(["decoder / encoder threads", "wall s", "x automatic", "CPU s", "x automatic"], rows, 3)
+
+
+def analysis_cost(src, a, log) -> str:
+    """The analysis-cost table (see the module's docstring)."""
+    from steadyframe.analysis import MotionAnalyzer
+    from steadyframe.config import build_config
+    from steadyframe.io import open_source
+
+    with open_source(str(src)) as source:
+        lumas = [f.luma.copy() for f in source.frames(planes=True)]
+    h, w = lumas[0].shape
+    ms = {n: [] for n, _ in ANALYSIS_SETTINGS}
+    for rep in range(a.repeat):
+        for name, opts in _rotated(ANALYSIS_SETTINGS, rep):
+            an = MotionAnalyzer(build_config(**opts), w, h)
+            t0 = time.perf_counter()
+            for n, g in enumerate(lumas):
+                an.analyze(g, n, n / 30.0)
+            ms[name].append(1e3 * (time.perf_counter() - t0) / len(lumas))
+            log(f"analysis {name}: {ms[name][-1]:.2f} ms/frame")
+    ref = ANALYSIS_SETTINGS[0][0]
+    rows = [[n, C.median(ms[n]), C.median([x / y for x, y in zip(ms[n], ms[ref])]), C.spread(ms[n])]
+            for n, _ in ANALYSIS_SETTINGS]
+    return C.table(["analysis", "ms/frame", "x default", "range"], rows)
+
+
 def main(argv=None) -> int:
     ap = C.parser(__name__, __doc__)
     ap.add_argument("--sizes", nargs="+", default=list(DEFAULT_SIZES), help="clip sizes (default 640x360 1280x720)")
@@ -86,6 +163,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="repeats (default 2)")
     ap.add_argument("--crf", type=int, default=12, help="libx264 crf for every contender (default 12)")
     ap.add_argument("--preset", default="veryfast", help="libx264 preset for every contender (default veryfast)")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--codec-threads", action="store_true", help="only the codec-threading table")
+    mode.add_argument("--analysis-cost", action="store_true", help="only the analysis-cost table")
     C.add_output_args(ap)
     a = ap.parse_args(argv)
     try:
@@ -94,6 +174,22 @@ def main(argv=None) -> int:
         ap.error(str(e))
     if a.frames < 30 or a.repeat < 1:
         ap.error("--frames must be at least 30 and --repeat at least 1")
+    if a.codec_threads or a.analysis_cost:
+        from steadyframe.bench import SynthSpec
+
+        log = C.Log(a.quiet)
+        size = sizes[0]
+        spec = SynthSpec(size=size, n_frames=a.frames, path="pan", jitter="handheld", intensity="medium")
+        clip = C.synth_clip(spec, log=log)
+        with tempfile.TemporaryDirectory(prefix="sf-transcode-") as tmpd:
+            body = (codec_threads(clip["shaky"], a, Path(tmpd), log) if a.codec_threads
+                    else analysis_cost(clip["shaky"], a, log))
+        report = "\n\n".join([f"Command: `{C.command(__name__, argv)}`", C.environment(),
+                               f"### {size[0]}x{size[1]}, {a.frames} frames, {a.repeat} repeats", body])
+        print(report)
+        if a.out:
+            Path(a.out).write_text(report + "\n")
+        return 0
     avail = _peers.peers_available()
     if not (avail["transcode_ffmpeg"] and avail["vidstab_ffmpeg"]):
         print(f"python -m benchmarks transcode: {avail['hint']}", file=sys.stderr)

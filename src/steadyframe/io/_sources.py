@@ -86,6 +86,12 @@ def _quiet_opencv():
 _AUDIO_BUFFER_PACKETS = 4096
 
 
+#: Decoder threads of a file source (0: FFmpeg's choice, frame and slice threads,
+#: one per core).  Fixed counts measured no faster on two cores (docs/benchmarks.md,
+#: "Codec threading"); the benchmarks set it to compare.
+DECODER_THREADS = 0
+
+
 class AudioFeed:
     """Audio packets of a source that is read only once, handed to a sink as
     the video is demuxed (the source is not opened a second time).
@@ -213,7 +219,7 @@ class PyAVFileSource:
             raise InputError(f"{src}: has no video stream (streams found: {kinds})")
         stream = videos[0]
         stream.thread_type = "AUTO"
-        stream.codec_context.thread_count = 0  # let FFmpeg pick (one per core)
+        stream.codec_context.thread_count = DECODER_THREADS
         return container, stream
 
     def _probe_first_frame(self):

@@ -23,6 +23,12 @@ __all__ = ["VideoSink", "check_output_path", "write_frames", "CODECS"]
 _log = logging.getLogger("steadyframe")
 
 
+#: Encoder threads (0: the encoder's choice; libx264 ``threads=auto``).  Fixed
+#: counts measured no faster on two cores (docs/benchmarks.md, "Codec
+#: threading"); the benchmarks set it to compare.
+ENCODER_THREADS = 0
+
+
 @dataclass(frozen=True)
 class _Codec:
     encoder: str
@@ -306,7 +312,7 @@ class VideoSink:
         cc.time_base = self.time_base
         s.time_base = self.time_base
         cc.thread_type = "AUTO"
-        cc.thread_count = 0
+        cc.thread_count = ENCODER_THREADS
         if key == "mjpeg":
             q = int(np.clip(round(1 + crf / 8), 2, 31))
             cc.qmin = cc.qmax = q
