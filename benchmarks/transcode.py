@@ -18,7 +18,9 @@ each repeat times, in an order rotated between repeats:
   clip-wide zoom, so the file is decoded twice: an analysis pass and a render
   pass);
 * ``steadyframe border=black``: the same with ``border="black"``, which reads
-  the file once.
+  the file once;
+* ``steadyframe NAME`` for each ``--variant NAME=opt=val,...``: the default
+  with those options.
 
 It prints the median seconds of each, the median (over repeats) of the ratio
 of each time to the transcode's and to vid.stab's in the same repeat, and the
@@ -80,14 +82,16 @@ def _ours(src, dst, crf: int, preset: str, **options) -> float:
     return time.perf_counter() - t0
 
 
-def configs(crf: int, preset: str):
-    """(name, run(src, dst) -> seconds) of every contender."""
+def configs(crf: int, preset: str, variants=()):
+    """(name, run(src, dst) -> seconds) of every contender; ``variants``: more
+    (name, options) runs of steadyframe."""
+    extra = [(f"steadyframe {name}", lambda s, d, o=opts: _ours(s, d, crf, preset, **o)) for name, opts in variants]
     return [
         ("transcode", lambda s, d: _peers.run_transcode_ffmpeg(s, d, crf=crf, preset=preset)["seconds"]),
         ("vid.stab", lambda s, d: _peers.run_vidstab_ffmpeg(s, d, crf=crf, preset=preset)["seconds"]),
         ("steadyframe", lambda s, d: _ours(s, d, crf, preset)),
         ("steadyframe border=black", lambda s, d: _ours(s, d, crf, preset, border="black")),
-    ]
+    ] + extra
 
 
 THREAD_SETTINGS = (("automatic / automatic", 0, 0), ("2 / automatic", 2, 0), ("automatic / 2", 0, 2),
@@ -163,6 +167,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="repeats (default 2)")
     ap.add_argument("--crf", type=int, default=12, help="libx264 crf for every contender (default 12)")
     ap.add_argument("--preset", default="veryfast", help="libx264 preset for every contender (default veryfast)")
+    ap.add_argument("--variant", action="append", default=[], metavar="NAME=OPT=VAL[,OPT=VAL]",
+                    help="also time steadyframe with these options (repeatable), e.g. w320=analysis_width=320")
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--codec-threads", action="store_true", help="only the codec-threading table")
     mode.add_argument("--analysis-cost", action="store_true", help="only the analysis-cost table")
@@ -199,7 +205,11 @@ def main(argv=None) -> int:
 
     cmd = C.command(__name__, argv)
     env = C.environment()
-    names = [n for n, _ in configs(a.crf, a.preset)]
+    try:
+        variants = [C.parse_variant(v) for v in a.variant]
+    except ValueError as e:
+        ap.error(str(e))
+    names = [n for n, _ in configs(a.crf, a.preset, variants)]
     raw: dict = {"command": cmd, "environment": env, "crf": a.crf, "preset": a.preset, "clips": {}}
     sections = []
     with tempfile.TemporaryDirectory(prefix="sf-transcode-") as tmpd:
@@ -212,7 +222,7 @@ def main(argv=None) -> int:
             ratio_t = {n: [] for n in names}
             ratio_v = {n: [] for n in names}
             outs = {}
-            runs = configs(a.crf, a.preset)
+            runs = configs(a.crf, a.preset, variants)
             for rep in range(a.repeat):
                 order = runs[rep % len(runs):] + runs[:rep % len(runs)]
                 got = {}
