@@ -32,17 +32,18 @@ rows the ``aliked`` extra.
 
 3. **End to end**: ``steadyframe.api.stabilize`` on a synthetic 640x480
    handheld-medium clip (``--e2e-frames``, h264 in and out) for klt, superpoint
-   plain and hybrid (torch and ONNX): fps and residual jitter against the
+   plain and hybrid (torch and ONNX; the network on the whole analysis frame): fps and residual jitter against the
    ideal clip, and the jitter of each mode relative to plain superpoint (the
    hybrid mode should stay within 10 % of it).  "plain" rows run the network
-   on every frame (``hybrid_interval=0``).
+   on every frame (``hybrid_interval=0``); rows without a width run it on the
+   whole analysis frame (``deep_width=8192``: wider than any analysis frame).
 
 4. **Defaults** (``--defaults``: only this section, no PyTorch needed):
    ``stabilize`` on a synthetic 640x360 handheld-medium panning clip
    (``--defaults-frames``) with the ORB channel, ``--channel superpoint`` at its
-   defaults (ONNX runtime, hybrid keyframe every 5 frames), and the
-   alternatives (network on every frame, at the analysis width and at
-   ``deep_width`` 256; keyframe every 10 frames).  Each repeat
+   defaults (ONNX runtime, hybrid keyframe every 5 frames, network input
+   256 px wide), and the alternatives (the network on the whole 400 px
+   analysis frame, a keyframe every 10 frames, the network on every frame).  Each repeat
    (``--repeat``) runs every variant once in a rotated order; the table gives
    the median fps end to end (and its range), the residual jitter against the
    ideal clip and its change relative to ORB's.
@@ -239,10 +240,11 @@ def bench_e2e(args, modes):
 #: (label, stabilize options) of the defaults section; the first is the reference.
 DEFAULT_VARIANTS = (
     ("orb", {"channel": "orb"}),
-    ("superpoint (defaults)", {"channel": "superpoint"}),
-    ("superpoint every frame", {"channel": "superpoint", "hybrid_interval": 0}),
-    ("superpoint every frame, deep_width=256", {"channel": "superpoint", "hybrid_interval": 0, "deep_width": 256}),
+    ("superpoint (defaults: keyframe every 5, network at 256 px)", {"channel": "superpoint"}),
+    ("superpoint keyframe every 5, network at the analysis width",
+     {"channel": "superpoint", "deep_width": 8192}),
     ("superpoint keyframe every 10", {"channel": "superpoint", "hybrid_interval": 10}),
+    ("superpoint every frame (network at 256 px)", {"channel": "superpoint", "hybrid_interval": 0}),
 )
 
 
@@ -365,29 +367,32 @@ def main(argv=None) -> int:
     if not args.skip_speed:
         print("speed, 640x480 frames (analysis width 400):")
         modes = [("orb", "orb", {}), ("sift", "sift", {}), ("akaze", "akaze", {}), ("klt", "klt", {}),
-                 ("superpoint", "superpoint", {"hybrid_interval": 0}),
+                 ("superpoint", "superpoint", {"hybrid_interval": 0, "deep_width": 8192}),
                  ("superpoint deep_width=320", "superpoint", {"hybrid_interval": 0, "deep_width": 320}),
-                 (f"superpoint hybrid N={args.interval}", "superpoint", {"hybrid_interval": args.interval})]
+                 (f"superpoint hybrid N={args.interval}", "superpoint",
+                  {"hybrid_interval": args.interval, "deep_width": 8192})]
         if have_onnx:
-            modes += [("superpoint onnx", "superpoint", {"deep_runtime": "onnx", "hybrid_interval": 0}),
+            modes += [("superpoint onnx", "superpoint", {"deep_runtime": "onnx", "hybrid_interval": 0, "deep_width": 8192}),
                       ("superpoint onnx deep_width=320", "superpoint",
                        {"deep_runtime": "onnx", "hybrid_interval": 0, "deep_width": 320}),
                       ("superpoint onnx deep_width=256", "superpoint",
                        {"deep_runtime": "onnx", "hybrid_interval": 0, "deep_width": 256}),
                       (f"superpoint onnx hybrid N={args.interval}", "superpoint",
-                       {"deep_runtime": "onnx", "hybrid_interval": args.interval})]
+                       {"deep_runtime": "onnx", "hybrid_interval": args.interval, "deep_width": 8192})]
         if have_aliked:
             modes += [("aliked (n16)", "aliked", {"weights": "aliked-n16"}),
                       ("aliked (t16)", "aliked", {"weights": "aliked-t16"})]
         res["speed"] = bench_speed(args, modes)
     if not args.skip_e2e:
         print("end to end, stabilize():")
-        e2e = [("klt (default)", {}), ("superpoint", dict(channel="superpoint", hybrid_interval=0, **sp)),
-               (f"superpoint hybrid N={args.interval}", dict(channel="superpoint", hybrid_interval=args.interval, **sp))]
+        e2e = [("klt (default)", {}), ("superpoint", dict(channel="superpoint", hybrid_interval=0, deep_width=8192, **sp)),
+               (f"superpoint hybrid N={args.interval}",
+                dict(channel="superpoint", hybrid_interval=args.interval, deep_width=8192, **sp))]
         if have_onnx:
-            e2e += [("superpoint onnx", dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=0, **sp)),
+            e2e += [("superpoint onnx", dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=0, deep_width=8192, **sp)),
                     (f"superpoint onnx hybrid N={args.interval}",
-                     dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=args.interval, **sp))]
+                     dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=args.interval, deep_width=8192,
+                          **sp))]
         res["e2e"] = bench_e2e(args, e2e)
     print(_tables(res))
     print(f"\nCommand: `{C.command(__name__, argv)}`")

@@ -129,8 +129,9 @@ class ChannelConfig:
         reach; 0 (the default) takes the threshold stored with the weights
         (calibrated by ``train.py``), else SuperPoint's 0.015.
     deep_width : int
-        ``superpoint`` / ``aliked``: when > 0, the network sees the analysis
-        frame downscaled to at most this width (keypoints are mapped back).
+        ``superpoint`` / ``aliked``: the network sees the analysis frame
+        downscaled to at most this width (keypoints are mapped back); 0 is the
+        channel's default: 256 px for ``superpoint``, the analysis width for ``aliked``.
     deep_runtime : {"onnx", "torch"}
         ``superpoint`` only: ``onnx`` (default) runs the shipped ONNX model in
         onnxruntime, no PyTorch needed (``pip install 'steadyframe[onnx]'``);
@@ -191,7 +192,7 @@ class ChannelConfig:
                f"deep threshold must be in [0, 1) (0: from the weights), got {self.deep_threshold!r}")
         _check(not isinstance(self.deep_width, bool) and isinstance(self.deep_width, int)
                and (self.deep_width == 0 or 32 <= self.deep_width <= 8192),
-               f"deep width must be 0 (off) or 32..8192 px, got {self.deep_width!r}")
+               f"deep width must be 0 (the channel's default) or 32..8192 px, got {self.deep_width!r}")
         _check(self.deep_runtime in ("torch", "onnx"),
                f"unknown deep runtime {self.deep_runtime!r}; choose one of: onnx, torch")
 
@@ -481,7 +482,7 @@ OPTIONS: dict[str, Option] = {
                       "aliked: the model name (aliked-n16, aliked-t16)", metavar="FILE", group=_LEARNED),
     "hybrid_interval": Option("channel", "hybrid_interval", "superpoint: run the network every N frames, "
                               "track with KLT in between (0 = every frame)", metavar="N", group=_LEARNED),
-    "deep_width": Option("channel", "deep_width", "network input width (0 = the analysis width)",
+    "deep_width": Option("channel", "deep_width", "network input width (0 = superpoint 256, aliked the analysis width)",
                          metavar="PX", group=_LEARNED),
     "deep_threshold": Option("channel", "deep_threshold", "superpoint detection threshold (0 = from the weights)",
                              group=_LEARNED),

@@ -252,6 +252,20 @@ def test_default_is_hybrid_every_fifth_frame_and_zero_runs_the_network_on_every_
         assert len(calls) == (keyframes or len(frames))
 
 
+def test_network_input_width_defaults_to_256_and_deep_width_overrides_it():
+    """deep_width 0: frames wider than 256 px reach the network at 256 px (keypoints
+    mapped back to the frame); a deep_width at least the frame's runs it on the whole frame."""
+    g = _photo(480, 360, "camera")
+    for width, seen in ((0, (256, 192)), (480, (480, 360)), (320, (320, 240))):
+        ch = _channel(deep_threshold=0.0, hybrid_interval=0, deep_width=width)
+        shapes = []
+        net = ch._run
+        ch._run = lambda x, net=net: shapes.append(x.shape) or net(x)
+        f = ch.detect(g)
+        assert shapes == [(seen[1], seen[0])]
+        assert len(f) > 50 and f.xy[:, 0].max() > 400 and f.xy[:, 1].max() > 300  # frame pixels
+
+
 def test_magicleap_layout_loads(tmp_path):
     torch = pytest.importorskip("torch")
     from steadyframe.features.superpoint._net import SuperPointNet, load_weights

@@ -1,8 +1,9 @@
 """The ``superpoint`` channel: SuperPoint keypoints and descriptors (seed 000).
 
 * Input: the analysis frame (already reduced by the pipeline's analysis
-  scale), optionally downscaled further to ``cfg.deep_width``, padded to a
-  multiple of 8, run through the network (:mod:`._runtime`).
+  scale), downscaled further to ``cfg.deep_width`` when wider (0, the default:
+  :attr:`SuperPointChannel.default_width`, 256 px), padded to a multiple of 8,
+  run through the network (:mod:`._runtime`).
 * Runtime (``cfg.deep_runtime``): ``onnx`` (the default) runs the shipped ONNX
   model (``steadyframe_superpoint_cpu.onnx``, exported from the shipped weights
   by :mod:`.export_onnx`) in onnxruntime and needs no PyTorch; custom
@@ -100,6 +101,13 @@ class SuperPointChannel(FeatureChannel):
     #: so the window is wider and the allowed move larger than theirs.
     refine_window = 15
     refine_max_shift = 6.0
+    #: Network input width when ``cfg.deep_width`` is 0: frames wider than this
+    #: are reduced to it.  At 256 px the default (hybrid) mode runs end to end
+    #: about 1.8 times as fast as at the 400 px analysis width on 640x360 clips,
+    #: with the same residual jitter (docs/benchmarks.md, "Defaults of the
+    #: superpoint channel"); a ``deep_width`` at least the analysis width runs
+    #: the network on the whole analysis frame.
+    default_width = 256
 
     def __init__(self, cfg: ChannelConfig | None = None, *, device: str | None = None,
                  threads: int | None = None, net=None):
@@ -187,7 +195,7 @@ class SuperPointChannel(FeatureChannel):
     def _forward(self, gray: np.ndarray):
         """(heatmap (h, w), coarse descriptor map (256, ph/8, pw/8), scale, (pw, ph)) of a
         frame: float32 NumPy arrays, the network input padded to (pw, ph)."""
-        g, scale = network_input(gray, int(self.cfg.deep_width))
+        g, scale = network_input(gray, int(self.cfg.deep_width) or self.default_width)
         h, w = g.shape
         ph, pw = (-h) % 8, (-w) % 8
         if ph or pw:
