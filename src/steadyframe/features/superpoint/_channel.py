@@ -28,7 +28,7 @@
   ``|a - b|^2 = 2 - 2 cos(a, b)``, so nearest by L2 is nearest by cosine
   similarity.
 * Hybrid mode (``cfg.hybrid_interval = N > 0``; the default is N = 5, which
-  runs end to end about five times as fast as the network on every frame with
+  runs end to end about 3.5 times as fast as the network on every frame with
   the same residual jitter, see docs/benchmarks.md; ``0`` runs the network on
   every frame and matches descriptors): the network runs on a
   keyframe every N frames; in between, the keyframe's keypoints are tracked
