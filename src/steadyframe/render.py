@@ -175,14 +175,14 @@ class _FitStream(ZoomStream):
     The zoom rises at once to what the weak path needs (never above
     ``max_zoom``) and, for ``adaptive``, eases back out over about ``radius``
     frames; the share of the strong path drops at once when a frame needs it
-    and recovers over about ``radius`` frames.
+    and recovers over about ``radius / 2`` frames.
     """
 
     def __init__(self, policy: "CropBorder", *, hold: bool):
         self._size = policy.size
         self._max = policy.max_zoom
         self._decay = 1.0 if hold else math.exp(-1.0 / max(1, policy.radius))
-        self._rise = 1.0 / max(1, policy.radius)
+        self._rise = 1.0 / policy.share_radius
         self._zoom = 1.0
         self._share = 1.0
 
@@ -207,7 +207,7 @@ class CropBorder(BorderPolicy):
     the least that covers every frame of the weak path (at most
     ``max_zoom``); each frame then takes the largest share of the smoothed
     path that the zoom still covers, the share varying smoothly over about
-    ``radius`` frames.  So the output keeps as much of the field of view as
+    ``radius / 2`` frames.  So the output keeps as much of the field of view as
     the shake allows, is as steady as the smoother makes it wherever that
     fits, and never shows a border (unless even the weak path needs more than
     ``max_zoom``).
@@ -230,8 +230,13 @@ class CropBorder(BorderPolicy):
             return W, np.zeros(0)
         Ww = W if weak is None else np.asarray(weak, dtype=np.float64).reshape(-1, 3, 3)
         zoom = self._zoom_plan(W, Ww)
-        share = _smooth_bound(share_that_fits(W, Ww, zoom, self.size), self.radius, below=True)
+        share = _smooth_bound(share_that_fits(W, Ww, zoom, self.size), self.share_radius, below=True)
         return self.apply(_blend(W, Ww, share, self.size), zoom), zoom
+
+    @property
+    def share_radius(self) -> int:
+        """Frames over which the share of the smoothed path changes: half the radius."""
+        return max(1, self.radius // 2)
 
     def stream(self) -> ZoomStream:
         return _FitStream(self, hold=True)
