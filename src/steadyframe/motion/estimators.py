@@ -49,7 +49,6 @@ from ..config import FitConfig
 from ..types import MotionFit, OptionError
 from .acontrario import acontrario as _acontrario
 from .consensus import background_consensus
-from .magsac import magsac as _magsac
 from .rigid2pt import DEFAULT_ITERATIONS as _R2_K, DEFAULT_THRESHOLD as _R2_THR, rigid2pt as _rigid2pt
 from .models import MODELS, FailedEstimation, Homography, Similarity, Affine
 from .ransac import _refit, ransac
@@ -191,6 +190,8 @@ def _est_magsac(src, dst, model, cfg, rng, frame_size):
                                     ransacReprojThreshold=thr, maxIters=cfg.iterations,
                                     confidence=cfg.confidence)
         return _from_cv(Affine, M, src, dst, thr, info)
+    from .magsac import magsac as _magsac  # imported on use: scipy.special costs 0.2 s of start-up
+
     m, inl = _magsac(src, dst, MODELS.get(model), threshold=thr, max_iterations=cfg.iterations,
                      confidence=cfg.confidence, rng=rng)
     return Estimate(m, inl, {"backend": "steadyframe.magsac"})
