@@ -3,7 +3,7 @@
 Added to the command line by :mod:`steadyframe.cli` (``_COMMAND_MODULES``).
 It runs :mod:`steadyframe.features.superpoint.train` on pictures from the
 user's folder or video, starting from the weights that ship with steadyframe
-(or ``--init``), the way seed 000 adapted its network to mine video.
+(or ``--init``), the way the mine-rescue paper adapted its network to mine video.
 """
 
 from __future__ import annotations

@@ -81,7 +81,7 @@ class ChannelConfig:
     max_keypoints : int
         Keypoints kept per frame after spreading.
     spread : {"grid", "anms", "none"}
-        How keypoints are spread over the image (seed 000's improved ORB).
+        How keypoints are spread over the image (the mine-rescue paper's improved ORB).
     grid : (int, int)
         Grid cells (columns, rows) for ``spread="grid"``.
     matcher : {"bf", "flann"}
@@ -90,22 +90,22 @@ class ChannelConfig:
     mutual : bool
         Keep only mutual nearest neighbours.
     top_n : int
-        Keep the N best matches by distance (0 keeps all; seed 001: 100).
+        Keep the N best matches by distance (0 keeps all; the comparative study: 100).
     klt_min_tracks : int
         Re-detect corners when fewer tracks survive.
     klt_fb_threshold : float
         Forward-backward error limit, analysis pixels.
     border : int
-        Border keypoint removal radius ``b`` (seed 000 §2.3 (1)), analysis
+        Border keypoint removal radius ``b`` (the mine-rescue paper §2.3 (1)), analysis
         pixels: keypoints closer than ``b`` to the frame edge are dropped by
         the descriptor channels (0 disables; KLT's corner mask keeps its own
         8 px margin).
     top_k : int
-        Top-K selection (seed 000 §2.3 (2)): after border removal keep only the
+        Top-K selection (the mine-rescue paper §2.3 (2)): after border removal keep only the
         K highest-scoring keypoints, then spread as ``spread`` says (0 = off).
     nms : {"none", "fixed", "adaptive"}
         Non-maximum suppression of the detector's candidates before border
-        removal (seed 000 §2.3 (3)): ``fixed`` drops a keypoint with a stronger
+        removal (the mine-rescue paper §2.3 (3)): ``fixed`` drops a keypoint with a stronger
         one within Chebyshev distance ``nms_radius``; ``adaptive`` scales that
         radius per keypoint by the local texture and brightness and applies a
         dynamic score threshold (:func:`steadyframe.keypoints.nms_adaptive`).

@@ -5,7 +5,7 @@ arrays in **x-y order**; ``image_size`` is ``(width, height)``; scores are
 "higher is stronger".  Every selector returns *indices* into its input, best
 first, so callers can subset keypoints, descriptors and scores alike.
 
-These implement the keypoint refinements of seed 000 (improved ORB /
+These implement the keypoint refinements of the mine-rescue paper (improved ORB /
 SuperPoint detector branch): border keypoint removal, Top-K by score, and an
 adaptive non-maximal suppression that spreads keypoints over the image, plus a
 grid spread that does the same cell by cell.
@@ -209,7 +209,7 @@ def _suppression_radius(xy: np.ndarray, s: np.ndarray, robust: float) -> np.ndar
     return radius
 
 
-# --------------------------------------------------------------------------- NMS (seed 000 §2.3 (3))
+# --------------------------------------------------------------------------- NMS (the mine-rescue paper §2.3 (3))
 
 
 def _suppressed(xy: np.ndarray, s: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -272,7 +272,7 @@ def local_texture(gray: np.ndarray, xy, window: int = 15) -> tuple[np.ndarray, n
 
 def nms_adaptive(xy, scores, radius: float = 4.0, *, gray=None, texture=None, brightness=None,
                  threshold: float = 0.1, min_factor: float = 0.5, max_factor: float = 2.0) -> np.ndarray:
-    """Adaptive-radius NMS with a dynamic score threshold (seed 000 §2.3 (3)).
+    """Adaptive-radius NMS with a dynamic score threshold (the mine-rescue paper §2.3 (3)).
 
     Each candidate ``i`` gets its own Chebyshev radius
     ``r_i = radius * clip(sqrt(t_i / median(t)) * (b_i / median(b)) ** 0.25, min_factor, max_factor)``

@@ -3,13 +3,13 @@
 Binary descriptors (ORB, AKAZE) are compared by Hamming distance, float ones
 (SIFT) by L2.  ``method="bf"`` is OpenCV's brute-force matcher (exact);
 ``method="flann"`` is FLANN with an LSH index for binary descriptors and a
-KD-tree forest for float ones (seed 001).  Then, in this order:
+KD-tree forest for float ones (the comparative study).  Then, in this order:
 
 1. Lowe's ratio test on the two nearest neighbours (``ratio=0`` disables it;
-   seed 001 uses 0.7 / 0.75 / 0.8 / 0.85),
+   the comparative study uses 0.7 / 0.75 / 0.8 / 0.85),
 2. the mutual check (``a[i]``'s best match is ``b[j]`` and ``b[j]``'s best
    match is ``a[i]``),
-3. keep the ``top_n`` best by distance (``0`` keeps all; seed 001 uses 100).
+3. keep the ``top_n`` best by distance (``0`` keeps all; the comparative study uses 100).
 
 Matches are returned sorted by distance (ties: lower index in ``a`` first), as
 a :class:`Matches` triple.  When FLANN cannot run (OpenCV raises, or the LSH

@@ -1,6 +1,6 @@
-"""``steadyframe bench ablation``: seed 000's Table 4 (ablation of the detector refinements).
+"""``steadyframe bench ablation``: the mine-rescue paper's Table 4 (ablation of the detector refinements).
 
-Rows (seed 000 §2.3 / Table 4): ``baseline``, ``+ border removal``, ``+ Top-K``,
+Rows (the mine-rescue paper §2.3 / Table 4): ``baseline``, ``+ border removal``, ``+ Top-K``,
 ``+ adaptive NMS`` and ``full`` (all three), defined per channel in
 :data:`ABLATION_ROWS` as :class:`~steadyframe.config.ChannelConfig` overrides,
 so that a channel that gains the refinements (SuperPoint) only adds an entry.
@@ -65,19 +65,21 @@ ABLATION_ROWS: dict[str, tuple[tuple[str, dict], ...]] = {
         ("+ adaptive NMS", {**_ORB_BASE, **_ANMS}),
         ("full", {**_ORB_BASE, **_BORDER, **_TOPK, **_ANMS}),
     ),
-    # SuperPoint (seed 000's own channel): the baseline is the network's 3x3
+    # SuperPoint (the mine-rescue paper's own channel): the baseline is the network's 3x3
     # heatmap maxima ranked by score, no border removal, no Top-K, no NMS.
     # The network's keypoints reach the frame edge, so b = 8 px (one cell).
-    "superpoint": (
+    # The network runs on every frame over the whole analysis frame, as in the paper (not the
+    # channel's fast default: a keyframe every 5 frames at 256 px).
+    "superpoint": tuple((name, {**opts, "hybrid_interval": 0, "deep_width": 8192}) for name, opts in (
         ("baseline", dict(_ORB_BASE)),
         ("+ border removal", {**_ORB_BASE, "border": 8}),
         ("+ Top-K", {**_ORB_BASE, **_TOPK}),
         ("+ adaptive NMS", {**_ORB_BASE, **_ANMS}),
         ("full", {**_ORB_BASE, "border": 8, **_TOPK, **_ANMS}),
-    ),
+    )),
 }
 
-#: Seed 000's only stated Table 4 figures (SuperPoint, real mine videos): the full configuration.
+#: the mine-rescue paper's only stated Table 4 figures (SuperPoint, real mine videos): the full configuration.
 SEED000_TABLE4 = {"full": {"psnr_db": 40.06, "ssim": 0.6776}}
 
 #: (name, SynthSpec keyword overrides) of the default suite: 640x360, 90 frames.
@@ -191,9 +193,9 @@ def run_ablation(channels: Sequence[str] = ("orb",), clips=None, *, size=(640, 3
 
 
 def format_ablation(result: dict) -> str:
-    """Seed 000 Table 4 shaped: one line per configuration, PSNR / SSIM / jitter / inliers."""
+    """the mine-rescue paper Table 4 shaped: one line per configuration, PSNR / SSIM / jitter / inliers."""
     st = result["settings"]
-    out = [f"steadyframe bench ablation (seed 000 Table 4 shape): {len(result['clips'])} synthetic clips "
+    out = [f"steadyframe bench ablation (the mine-rescue paper Table 4 shape): {len(result['clips'])} synthetic clips "
            f"({', '.join(c['name'] for c in result['clips'])}), {st['size'][0]}x{st['size'][1]}, "
            f"{st['n_frames']} frames; means over clips",
            "PSNR = ITF (mean inter-frame PSNR, dB), SSIM = mean inter-frame SSIM (black border masked), "
@@ -210,7 +212,7 @@ def format_ablation(result: dict) -> str:
     u = result["unstabilized"]
     rows.append(["-", "unstabilized input", f(u["psnr_db"], 2), f(u["ssim"], 4), f(u["jitter_px"], 3), "-", "-", "-"])
     s = result["seed000"]["full"]
-    rows.append(["superpoint", "full (seed 000, mine videos)", f(s["psnr_db"], 2), f(s["ssim"], 4), "-", "-", "-", "-"])
+    rows.append(["superpoint", "full (the mine-rescue paper, real mine videos)", f(s["psnr_db"], 2), f(s["ssim"], 4), "-", "-", "-", "-"])
     widths = [max(len(x[i]) for x in rows + [hdr]) for i in range(len(hdr))]
     line = lambda r: "  ".join(v.ljust(w) if i < 2 else v.rjust(w) for i, (v, w) in enumerate(zip(r, widths)))
     out += [line(hdr), "  ".join("-" * w for w in widths)] + [line(r) for r in rows]

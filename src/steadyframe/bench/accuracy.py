@@ -1,6 +1,6 @@
-"""``steadyframe bench accuracy``: seed 001's ground-truth motion-accuracy protocol.
+"""``steadyframe bench accuracy``: the comparative study's ground-truth motion-accuracy protocol.
 
-Protocol (seed 001, sections 5.1-5.3)
+Protocol (the comparative study, sections 5.1-5.3)
 =====================================
 * **Transforms.** Two experiments per image, shaped like the seed's tables:
 
@@ -31,8 +31,8 @@ Protocol (seed 001, sections 5.1-5.3)
   sensor noise (``noise`` sigma, grey levels) is added to both, seeded per run.
 * **Estimation.** The engine's :class:`~steadyframe.analysis.MotionAnalyzer`,
   on the first then the second image: channel by name, model ``rigid``,
-  estimator ``rigid2pt`` (seed 001: k = 20 two-point samples, 2.5 px), FLANN
-  matching with Lowe ratio 0.7 (seed 001), full-resolution analysis
+  estimator ``rigid2pt`` (the comparative study: k = 20 two-point samples, 2.5 px), FLANN
+  matching with Lowe ratio 0.7 (the comparative study), full-resolution analysis
   (``scale = 1``), fallback disabled (``identity``).  A run *fails* when the
   channel's own fit failed (too few correspondences or inliers, implausible
   motion); failures are counted and never averaged as errors.
@@ -81,7 +81,7 @@ __all__ = [
     "make_pair", "load_bench_image", "run_accuracy", "summarize", "format_report", "write_plots",
 ]
 
-#: Seed 001's ground-truth values (px, px, degrees), in the seed's order.
+#: the comparative study's ground-truth values (px, px, degrees), in the seed's order.
 TX = (2.5, 5.0, -7.5, 10.0, -12.5, 70.0, -50.0)
 TY = (1.5, 3.0, 5.0, 10.0, -12.0, 50.0, -70.0)
 THETA = (2.5, -5.0, 7.5, -10.0, 12.5, -15.0, 45.0)
@@ -100,7 +100,7 @@ DEFAULT_IMAGES: tuple[tuple[str, float, float], ...] = (
     ("astronaut", 3.0, 0.5),
 )
 
-#: Seed 001's reported figures, for the side-by-side printout.  ``text``:
+#: the comparative study's reported figures, for the side-by-side printout.  ``text``:
 #: mean |error| per detector as stated in the seed's prose for high and medium
 #: density (Tx px, Ty px, theta deg; the high-density theta is from the
 #: rotation experiment, Table 5.1(d) prose; ORB's high-density translation is
@@ -156,7 +156,7 @@ class Transform:
 
 
 def transforms(design: str = "paired") -> list[Transform]:
-    """The protocol's transforms: ``paired`` (seed 001's tables) or ``separate``."""
+    """The protocol's transforms: ``paired`` (the comparative study's tables) or ``separate``."""
     if design == "paired":
         out = [Transform("translation", i + 1, tx, ty, 0.0) for i, (tx, ty) in enumerate(zip(TX, TY))]
     elif design == "separate":
@@ -696,7 +696,7 @@ def solved_table(result: dict) -> str:
 
 
 def write_plots(result: dict, folder: str | os.PathLike) -> dict:
-    """Figures like seed 001's 5.4/5.5 (per class: |error| per sample, one line per channel,
+    """Figures like the comparative study's 5.4/5.5 (per class: |error| per sample, one line per channel,
     panels Tx / Ty / theta), 5.6 (per class averaged over channels) and a bar chart of the
     summary.  Returns ``{name: path}``."""
     import matplotlib

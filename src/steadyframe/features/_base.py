@@ -18,7 +18,7 @@ __all__ = ["CHANNELS", "Channel", "FeatureChannel", "as_gray", "select_keypoints
 
 CHANNELS: Registry = Registry("channel")
 
-#: Keypoints closer than this to the frame edge are dropped (seed 000's
+#: Keypoints closer than this to the frame edge are dropped (the mine-rescue paper's
 #: border keypoint removal), analysis pixels.
 BORDER = 8
 
@@ -74,7 +74,7 @@ def network_input(gray: np.ndarray, width: int) -> tuple[np.ndarray, float]:
 def select_keypoints(xy: np.ndarray, scores: np.ndarray, image_size, cfg: ChannelConfig,
                      k: int | None = None, border: float | None = None, gray: np.ndarray | None = None
                      ) -> np.ndarray:
-    """Indices of the keypoints to keep, in seed 000's order: NMS (``cfg.nms``),
+    """Indices of the keypoints to keep, in the mine-rescue paper's order: NMS (``cfg.nms``),
     border removal (radius ``border``, default ``cfg.border``), Top-K
     (``cfg.top_k``), then ``cfg.spread`` down to ``k``.
 

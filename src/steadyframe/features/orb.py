@@ -1,4 +1,4 @@
-"""``orb``: seed 000's improved ORB channel.
+"""``orb``: the mine-rescue paper's improved ORB channel.
 
 Detects several times more FAST/Harris candidates than are kept (low FAST
 threshold), spreads them over the frame (``cfg.spread``: grid cells or

@@ -1,4 +1,4 @@
-"""Seed 001's 2-point rigid RANSAC (tx, ty, theta).
+"""the comparative study's 2-point rigid RANSAC (tx, ty, theta).
 
 As the seed describes it:
 
@@ -61,7 +61,7 @@ class Rigid2ptResult(NamedTuple):
 def rigid2pt(src, dst, *, threshold: float = DEFAULT_THRESHOLD,
              iterations: int = DEFAULT_ITERATIONS, min_refit: int = MIN_REFIT,
              min_separation: float = 4.0, rng=None) -> Rigid2ptResult:
-    """Seed 001's rigid RANSAC; see the module docstring."""
+    """the comparative study's rigid RANSAC; see the module docstring."""
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     src = _points(src)
     dst = _points(dst)

@@ -1,4 +1,4 @@
-"""Gaussian-weighted temporal smoothing (seed 000, deep channel).
+"""Gaussian-weighted temporal smoothing (the mine-rescue paper, deep channel).
 
 Weights ``exp(-k^2 / (2 sigma^2))`` with ``sigma = radius / 2`` over the window
 ``k = -radius .. radius``.  Near the ends of the clip (and, in causal use, at

@@ -1,4 +1,4 @@
-"""Seed 003: Kalman filtering, then a median filter to refine the result.
+"""the aerial-surveillance paper: Kalman filtering, then a median filter to refine the result.
 
 Offline: the ``kalman`` RTS smoother of the radius, then the ``median`` filter
 of the same radius (window ``2 * radius + 1``) over its output.

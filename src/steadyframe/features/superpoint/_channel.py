@@ -1,4 +1,4 @@
-"""The ``superpoint`` channel: SuperPoint keypoints and descriptors (seed 000).
+"""The ``superpoint`` channel: SuperPoint keypoints and descriptors (the mine-rescue paper).
 
 * Input: the analysis frame (already reduced by the pipeline's analysis
   scale), downscaled further to ``cfg.deep_width`` when wider (0, the default:
@@ -14,7 +14,7 @@
   ``cfg.deep_threshold`` (0: the threshold stored with the weights or the ONNX
   model, else 0.015), refined to sub-pixel by a parabola through each peak
   and its neighbours.
-* Seed 000 §2.3, each switchable in :class:`~steadyframe.config.ChannelConfig`
+* the mine-rescue paper §2.3, each switchable in :class:`~steadyframe.config.ChannelConfig`
   (shared with the other channels, :func:`~steadyframe.features._base.select_keypoints`):
   NMS (``nms``: ``fixed`` or texture/brightness-``adaptive`` radius with a
   dynamic threshold), border removal (``border``), Top-K (``top_k``), then the
@@ -115,7 +115,7 @@ class SuperPointChannel(FeatureChannel):
         ``device``: the PyTorch device (``torch`` runtime; default CUDA when
         available); ``threads``: CPU threads of the runtime."""
         cfg = cfg if cfg is not None else ChannelConfig(name=self.name)
-        # Seed 000: mutual nearest neighbours (with the ratio test).
+        # the mine-rescue paper: mutual nearest neighbours (with the ratio test).
         super().__init__(replace(cfg, mutual=True))
         c = self.cfg
         stored: float | None = None

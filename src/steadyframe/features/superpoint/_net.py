@@ -1,11 +1,11 @@
-"""The SuperPoint network (DeTone, Malisiewicz & Rabinovich 2018; seed 000 §2.2).
+"""The SuperPoint network (DeTone, Malisiewicz & Rabinovich 2018; the mine-rescue paper §2.2).
 
 Imports torch: import this module only after checking that torch is installed
 (:func:`steadyframe.features.superpoint.require_torch`).  Inference needs no
 torch: the channel runs the ONNX export of this network by default
 (:mod:`.export_onnx`, :mod:`._runtime`).
 
-Architecture, exactly as the original and seed 000:
+Architecture, exactly as the original and the mine-rescue paper:
 
 * shared VGG-style encoder: 3x3 convolutions 1->64, 64->64, pool, 64->64,
   64->64, pool, 64->128, 128->128, pool, 128->128, 128->128 (ReLU after each,

@@ -1,4 +1,4 @@
-"""Self-supervised SuperPoint training, compact (DeTone et al. 2018, seed 000).
+"""Self-supervised SuperPoint training, compact (DeTone et al. 2018, the mine-rescue paper).
 
 Three stages, all on small grey crops (default 120 x 160), nothing downloaded:
 
