@@ -244,7 +244,9 @@ class FitConfig:
         _check(0 <= self.min_inlier_ratio < 1, f"min inlier ratio must be in [0, 1), got {self.min_inlier_ratio}")
         _check(1 <= self.iterations <= 100_000, f"iterations must be 1..100000, got {self.iterations}")
         _check(0 < self.confidence < 1, f"confidence must be in (0, 1), got {self.confidence}")
-        _check(self.reject_moving >= 0, "moving-object threshold must be >= 0")
+        _check(isinstance(self.reject_moving, (int, float)) and not isinstance(self.reject_moving, bool)
+               and (self.reject_moving == 0 or 0.05 <= self.reject_moving <= 1000),
+               f"moving-object threshold must be 0 (off) or 0.05..1000 px, got {self.reject_moving!r}")
         _check(0 < self.max_shift <= 2, "max shift must be in (0, 2]")
 
 
@@ -290,7 +292,7 @@ class SmoothConfig:
                and (self.crop_ratio == 0 or 0.3 <= self.crop_ratio <= 1.0),
                f"crop ratio must be 0 (automatic) or in [0.3, 1], got {self.crop_ratio!r}")
         _check(isinstance(self.max_shift, (int, float)) and 0 < self.max_shift <= 100_000,
-               f"max shift must be > 0 (fraction of the diagonal, or pixels when > 1), got {self.max_shift!r}")
+               f"max shift must be in (0, 100000] (fraction of the diagonal, or pixels when > 1), got {self.max_shift!r}")
         _check(isinstance(self.reference, int) and not isinstance(self.reference, bool) and self.reference >= 0,
                f"reference frame must be an integer >= 0, got {self.reference!r}")
         _check(isinstance(self.max_angle, (int, float)) and 0 < self.max_angle <= 90,
