@@ -274,7 +274,7 @@ class FillBorder(BorderPolicy):
     up to ``neighbours`` frames on each side; live, the frames already shown.
     """
 
-    neighbours: int = 6
+    neighbours: int = 15
 
     name: ClassVar[str] = "fill"
     warp_mode: ClassVar[str] = "black"
