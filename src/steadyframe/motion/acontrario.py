@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .models import FailedEstimation
-from .ransac import _minimal_samples, adaptive_iterations, pairs_count, valid_pairs
+from .ransac import Hypotheses, pairs_count, valid_pairs
 
 __all__ = ["acontrario", "AContrarioResult", "log_nfa_curve"]
 
@@ -128,20 +128,13 @@ def acontrario(src, dst, model_cls, *, max_iterations: int = 1000, confidence: f
 
     best = None
     best_lnfa, best_k, best_r = math.inf, 0, nan
-    k_needed = float(max_iterations)
-    it = 0
-    samples = _minimal_samples(rng, nv, s, min(max_iterations, 64))
-    while it < min(max_iterations, k_needed):
-        idx = next(samples)
-        it += 1
-        hyp = model_cls.from_estimate(vs[idx], vd[idx])
-        if not hyp:
-            continue
+    hypotheses = Hypotheses(rng, vs, vd, model_cls, max_iterations, confidence)
+    for hyp in hypotheses:
         lnfa, k, rk = nfa.best(hyp.residuals(vs, vd))
         if lnfa < best_lnfa:
             best, best_lnfa, best_k, best_r = hyp, lnfa, k, rk
             if lnfa < 0:
-                k_needed = adaptive_iterations(k / nv, s, confidence)
+                hypotheses.support(k / nv)
 
     if best is None:
         return AContrarioResult(FailedEstimation("no non-degenerate sample found"), empty, nan, nan)

@@ -37,7 +37,7 @@ from scipy.special import gamma as _gamma_fn
 from scipy.special import gammainc, gammaincc, gammaincinv
 
 from .models import FailedEstimation
-from .ransac import _minimal_samples, adaptive_iterations, pairs_count, valid_pairs
+from .ransac import Hypotheses, pairs_count, valid_pairs
 
 __all__ = ["magsac", "magsac_weight", "magsac_loss", "K_SIGMA"]
 
@@ -112,22 +112,15 @@ def magsac(src, dst, model_cls, *, threshold: float, max_iterations: int = 1000,
     empty = np.zeros(n, bool)
 
     best, best_loss = None, math.inf
-    k_needed = float(max_iterations)
-    it = 0
-    samples = _minimal_samples(rng, nv, s, min(max_iterations, 64))
-    while it < min(max_iterations, k_needed):
-        idx = next(samples)
-        it += 1
-        hyp = model_cls.from_estimate(vs[idx], vd[idx])
-        if not hyp:
-            continue
+    hypotheses = Hypotheses(rng, vs, vd, model_cls, max_iterations, confidence)
+    for hyp in hypotheses:
         loss = float(magsac_loss(hyp.residuals(vs, vd), sm).sum())
         if loss < best_loss:
             # a new best is polished at once (local optimisation), so the
             # iteration count adapts to its refined support
             best, best_loss = _sigma_consensus(model_cls, hyp, loss, vs, vd, sm, _LO_ROUNDS)
             r = best.residuals(vs, vd)
-            k_needed = adaptive_iterations(np.count_nonzero(r <= threshold) / nv, s, confidence)
+            hypotheses.support(np.count_nonzero(r <= threshold) / nv)
     if best is None:
         return FailedEstimation("no non-degenerate sample found"), empty
     best, best_loss = _sigma_consensus(model_cls, best, best_loss, vs, vd, sm, _FINAL_ROUNDS)

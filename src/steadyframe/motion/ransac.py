@@ -70,6 +70,36 @@ def valid_pairs(src, dst, model_cls, min_inliers: int | None, *, extra: int = 0)
     return n, s, need, vidx, src[vidx], dst[vidx]
 
 
+class Hypotheses:
+    """Models fitted to random minimal samples of ``(vs, vd)``, the degenerate ones skipped.
+
+    Samples are drawn until ``max_iterations``, or fewer once :meth:`support`
+    reports the inlier ratio of the best model so far (the usual adaptive
+    count for ``confidence``).  Shared by every sampling estimator here.
+    """
+
+    def __init__(self, rng, vs, vd, model_cls, max_iterations: int, confidence: float):
+        self._rng, self._vs, self._vd, self._cls = rng, vs, vd, model_cls
+        self._s = int(model_cls.min_samples)
+        self._max = int(max_iterations)
+        self._confidence = confidence
+        self._needed = float(max_iterations)
+
+    def support(self, inlier_ratio: float) -> None:
+        """The best model so far has this inlier ratio: draw only as many samples as it takes."""
+        self._needed = adaptive_iterations(inlier_ratio, self._s, self._confidence)
+
+    def __iter__(self):
+        it = 0
+        samples = _minimal_samples(self._rng, len(self._vs), self._s, min(self._max, 64))
+        while it < min(self._max, self._needed):
+            idx = next(samples)
+            it += 1
+            hyp = self._cls.from_estimate(self._vs[idx], self._vd[idx])
+            if hyp:
+                yield hyp
+
+
 def _minimal_samples(rng: np.random.Generator, n: int, s: int, first: int, batch: int = 64):
     """Endless stream of minimal samples (rows of ``s`` distinct indices), drawn in batches."""
     size = first
@@ -139,15 +169,8 @@ def ransac(src, dst, model_cls, *, threshold: float, max_iterations: int = 1000,
     best_inl = None
     best_count = -1
     best_cost = math.inf
-    k_needed = float(max_iterations)
-    it = 0
-    samples = _minimal_samples(rng, nv, s, min(max_iterations, 64))
-    while it < min(max_iterations, k_needed):
-        idx = next(samples)
-        it += 1
-        hyp = model_cls.from_estimate(vs[idx], vd[idx])
-        if not hyp:
-            continue
+    hypotheses = Hypotheses(rng, vs, vd, model_cls, max_iterations, confidence)
+    for hyp in hypotheses:
         r = hyp.residuals(vs, vd)
         inl = r <= threshold
         cnt = int(np.count_nonzero(inl))
@@ -156,7 +179,7 @@ def ransac(src, dst, model_cls, *, threshold: float, max_iterations: int = 1000,
         cost = float(r[inl].sum())
         if cnt > best_count or cost < best_cost:
             best_model, best_inl, best_count, best_cost = hyp, inl, cnt, cost
-            k_needed = adaptive_iterations(cnt / nv, s, confidence)
+            hypotheses.support(cnt / nv)
 
     if best_model is None:
         return FailedEstimation("no non-degenerate sample found"), empty
