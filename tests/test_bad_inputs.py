@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 import pytest
 
+from http_once import serve_once
 from steadyframe.cli import main
 from steadyframe.io import read_frames, write_frames
 
@@ -578,33 +579,9 @@ def test_unexpected_error_is_one_line_and_debug_shows_the_traceback(corpus, tmp_
 
 
 def _serve_once(data: bytes):
-    """An HTTP server answering exactly one connection (then it stops listening)."""
-    import socket
-
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-    served = []
-
-    def run():
-        conn, _ = srv.accept()
-        srv.close()
-        served.append(1)
-        with conn:
-            req = b""
-            while b"\r\n\r\n" not in req:
-                chunk = conn.recv(4096)
-                if not chunk:
-                    return
-                req += chunk
-            try:
-                conn.sendall(b"HTTP/1.0 200 OK\r\nContent-Length: %d\r\n\r\n" % len(data) + data)
-            except OSError:
-                pass
-
-    t = threading.Thread(target=run, daemon=True)
-    t.start()
-    return f"http://127.0.0.1:{srv.getsockname()[1]}/clip.mkv", t, served
+    """The URL of a loopback server answering exactly one connection, its thread and its log."""
+    port, t, served = serve_once(data)
+    return f"http://127.0.0.1:{port}/clip.mkv", t, served
 
 
 @pytest.mark.parametrize("extra", [

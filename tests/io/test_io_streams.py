@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import socket
 import threading
 
 import av
 import pytest
 
 from _iosynth import make_clip, pattern_frames
+from http_once import serve_once
 from steadyframe.io import open_source
 from steadyframe.types import InputError
 
@@ -54,42 +54,10 @@ def test_character_device_is_opened_by_ffmpeg_not_refused_as_empty():
     assert "empty file" not in str(ei.value) and "/dev/null" in str(ei.value)
 
 
-def _serve_once(data: bytes, content_length: bool):
-    """An HTTP server that answers exactly one connection, then stops listening."""
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-    port = srv.getsockname()[1]
-    connections = []
-
-    def run():
-        conn, _ = srv.accept()
-        srv.close()  # a second connection is refused
-        connections.append(1)
-        with conn:
-            req = b""
-            while b"\r\n\r\n" not in req:
-                chunk = conn.recv(4096)
-                if not chunk:
-                    return
-                req += chunk
-            head = b"HTTP/1.0 200 OK\r\nContent-Type: application/octet-stream\r\n"
-            if content_length:
-                head += b"Content-Length: %d\r\n" % len(data)
-            try:
-                conn.sendall(head + b"\r\n" + data)
-            except OSError:
-                pass
-
-    t = threading.Thread(target=run, daemon=True)
-    t.start()
-    return port, t, connections
-
-
 @pytest.mark.parametrize("ext,content_length", [(".ts", True), (".mkv", False), (".mkv", True)])
 def test_http_source_opened_once_and_every_frame_kept(tmp_path, ext, content_length):
     clip = make_clip(tmp_path / f"c{ext}", pattern_frames(N, 64, 48))
-    port, t, connections = _serve_once(clip.read_bytes(), content_length)
+    port, t, connections = serve_once(clip.read_bytes(), content_length=content_length)
     with open_source(f"http://127.0.0.1:{port}/c{ext}") as src:
         got = list(src)
     t.join(10)
@@ -159,7 +127,7 @@ def test_only_files_and_folders_are_rereadable(tmp_path):
         assert not src.rereadable
         list(src)
     t.join(10)
-    port, t, _ = _serve_once(clip.read_bytes(), True)
+    port, t, _ = serve_once(clip.read_bytes())
     with open_source(f"http://127.0.0.1:{port}/c.mkv") as src:
         assert not src.rereadable and not src.is_live  # a second pass would need a new connection
         list(src)
