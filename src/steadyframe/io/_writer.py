@@ -107,17 +107,9 @@ def check_output_path(out, inp=None, *, codec: str = "h264") -> Path:
                 same = False
         if same:
             raise OutputError(f"{out}: output is the same file as the input; choose another output path")
-    if p.is_dir():
-        raise OutputError(f"{out}: is a directory, expected an output file name")
-    if p.exists() and not p.is_file():
-        raise OutputError(f"{out}: exists and is not a regular file (a device or a pipe)")
-    parent = ap.parent
-    if not parent.exists():
-        raise OutputError(f"{out}: output directory {parent} does not exist")
-    if not parent.is_dir():
-        raise OutputError(f"{out}: {parent} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{out}: output directory {parent} is not writable")
+    from ._outputs import check_target  # _outputs imports this module's codec table
+
+    check_target(out, "output video")
     ext = p.suffix.lower()
     if ext not in spec.extensions:
         shown = ext or "(none)"
