@@ -431,7 +431,8 @@ class Stabilizer:
         self._buffer.append([frame if self.render else None, time_s, rep, payload, None])
         self.frames_in += 1
         steps = self._follower.push(rep.motion)
-        self._buffer[-1][4] = self._follower.trajectory
+        if self.render and self._renderer.fills:  # a filling renderer warps waiting frames by their trajectory
+            self._buffer[-1][4] = self._follower.trajectory
         return self._emit(steps)
 
     def flush(self) -> list[StabilizedFrame]:
