@@ -134,15 +134,16 @@ def test_cut_clip(clip, tmp_path):
 @pytest.mark.skipif(not _peers.peers_available()["vidstab_ffmpeg"], reason="FFmpeg with libvidstab not installed")
 def test_vidstab_zoom_and_coverage_are_measured(clip, tmp_path):
     # zoom=-10 shrinks vid.stab's picture to 1/1.1 of the frame: every frame shows a border;
-    # optzoom=1 picks one zoom > 1 for the whole clip
-    dst0, dst1 = tmp_path / "out.mp4", tmp_path / "opt.mp4"
+    # zoom=10 enlarges it 1/0.9 times, the same for every frame (optzoom=1's choice depends on the
+    # library's version and on the clip, so the test fixes the zoom and checks the measure)
+    dst0, dst1 = tmp_path / "out.mp4", tmp_path / "zoomed.mp4"
     F.run_vidstab(clip["shaky"], dst0, "optzoom=0:zoom=-10:crop=black", crf=20, preset="veryfast")
-    F.run_vidstab(clip["shaky"], dst1, "optzoom=1:crop=black", crf=20, preset="veryfast")
+    F.run_vidstab(clip["shaky"], dst1, "optzoom=0:zoom=10:crop=black", crf=20, preset="veryfast")
     m0 = F.measure_output(dst0, clip["shaky"])
     m1 = F.measure_output(dst1, clip["shaky"])
     f0, f1 = F.fit_figures(m0, SIZE), F.fit_figures(m1, SIZE)
     assert m0["fit_failed"] == 0 and m1["fit_failed"] == 0
     assert f0["scale_mean"] == pytest.approx(1 / 1.1, rel=0.005)
     assert f0["uncovered_frames"] == 1.0 and f0["uncovered_mean"] > 0.1
-    assert f1["scale_mean"] > 1.005
+    assert f1["scale_mean"] == pytest.approx(1 / 0.9, rel=0.005)
     assert f1["scale_max"] == pytest.approx(f1["scale_mean"], rel=0.005)
