@@ -88,3 +88,18 @@ def test_engine_runs_l1_with_a_fixed_or_automatic_crop_offline_and_live():
     inner = np.linalg.inv(zoom_matrix(1 / 0.9, SIZE))[None] @ fixed.correction
     scale = np.sqrt(np.abs(np.linalg.det(inner[:, :2, :2])))
     assert np.all(np.abs(scale - 1) <= 0.021)
+
+
+def test_a_window_highs_leaves_unsolved_at_first_is_solved_by_its_interior_point_method(caplog):
+    """On these motions (a synthetic clip's, high impacts) HiGHS' default choice stops with
+    status "Not Set" on two windows at a crop of 1/1.17; the program is then solved by HiGHS'
+    interior point method instead of falling back to no correction."""
+    import logging
+    from pathlib import Path
+
+    data = np.load(Path(__file__).parents[1] / "data" / "l1_highs_unsolved.npz")
+    size = tuple(int(v) for v in data["size"])
+    with caplog.at_level(logging.WARNING, logger="steadyframe.smoothing.l1_crop"):
+        W = crop_constrained_path(data["motions"], size, 1 / 1.17, window=60, overlap=20)
+    assert not [r for r in caplog.records if "failed" in r.getMessage()]
+    assert np.all(required_zoom(W, size) <= 1.0 + 1e-3)  # every frame's window inside its frame

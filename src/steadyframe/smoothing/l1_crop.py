@@ -182,7 +182,10 @@ def _solve(motions: np.ndarray, size, crop: float, dof: str, fixed: np.ndarray |
         for t, pt in enumerate(fixed):
             for j in range(k):
                 bnds[k * t + j] = (float(pt[j]), float(pt[j]))
-    res = linprog(cost, A_ub=A, b_ub=b, A_eq=A_eq, b_eq=b_eq, bounds=bnds, method="highs")
+    for method in ("highs", "highs-ipm"):  # HiGHS' default choice now and then stops unsolved
+        res = linprog(cost, A_ub=A, b_ub=b, A_eq=A_eq, b_eq=b_eq, bounds=bnds, method=method)
+        if res.status == 0 and res.x is not None:
+            break
     if res.status != 0 or res.x is None:
         log.warning("crop-constrained path: linear program failed (%s); these frames keep the crop "
                     "without correction", res.message)
