@@ -116,3 +116,19 @@ def test_files(tmp_path):
     assert residual_jitter_files(paths["ideal"], paths["ideal"]).rms_px < 0.02
     with pytest.raises(InputError):
         residual_jitter_files(tmp_path / "missing.mp4", paths["ideal"])
+
+
+def test_a_zoomed_output_is_registered_from_the_previous_frames_answer():
+    """A cropped output (zoomed 1.12x) of a high-impacts pan, with a known misalignment left in
+    each frame: ECC started from a shift alone can settle on a wrong optimum (tens of pixels off,
+    correlation still high) on such frames; started also from the previous frame's answer it
+    recovers the known jitter."""
+    clip = synthesize(SynthSpec(size=SMALL, n_frames=60, path="pan", jitter="impacts", intensity="high", seed=5))
+    Z = _zoom(SMALL, 1.12)
+    rng = np.random.default_rng(0)
+    left = [Z @ np.array([[1, 0, rng.normal(0, 0.7)], [0, 1, rng.normal(0, 0.7)], [0, 0, 1.0]]) for _ in clip.jitter]
+    out = (cv2.warpPerspective(f, m, SMALL, flags=cv2.INTER_LINEAR) for f, m in zip(clip.ideal_frames(), left))
+    r = residual_jitter(out, clip.ideal_frames())
+    want = path_jitter(np.stack(left), SMALL)
+    assert r.n_failed == 0
+    assert abs(r.rms_px - want) <= 0.1 * want, (r.rms_px, want)

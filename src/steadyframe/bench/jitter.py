@@ -289,12 +289,18 @@ def _ecc(tmpl, inp, tmask, imask, init, model, iters, eps):
 
 
 def register_to_ideal(stabilized: np.ndarray, ideal: np.ndarray, *, max_side: int = 480,
-                      model: str = "homography", min_cc: float = 0.5):
+                      model: str = "homography", min_cc: float = 0.5, init: np.ndarray | None = None):
     """Misalignment of one stabilised frame against its ideal frame.
 
     Returns ``(A, cc)``: ``A`` (3x3, full-resolution ideal pixels -> stabilised
     pixels) or None when registration fails, and the final ECC correlation
     coefficient.  Frames must have the same size.
+
+    ECC starts from phase correlation (a shift) and, when given, from ``init``
+    (e.g. the previous frame's answer: a zoomed or rotated output stays close
+    to it), and keeps the better-correlated result; ORB + RANSAC starts it when
+    neither converges.  A shift alone can lead ECC to a wrong local optimum on
+    a zoomed output.
     """
     if model not in _MODELS:
         raise OptionError(f"unknown model {model!r}; choose one of {', '.join(_MODELS)}")
@@ -315,28 +321,39 @@ def register_to_ideal(stabilized: np.ndarray, ideal: np.ndarray, *, max_side: in
         sx = sy = 1.0
     if cv2.countNonZero(mi) < 64 or cv2.countNonZero(ms) < 64:
         return None, float("nan")
-    # phase correlation (cheap) initialises ECC; ORB + RANSAC when that fails
-    A, cc = None, float("nan")
-    for attempt in ("phase", "features"):
-        if attempt == "phase":
-            init, resp = _phase_init(gi, gs)
-            if resp < 0.02:
-                continue
-        else:
-            init = _feature_init(gi, gs, mi, ms)
-            if init is None:
-                break
+    S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+
+    def refined(start):
         try:
-            A, cc = _ecc(gi, gs, mi, ms, init, model, 100, 1e-6)
+            R, c = _ecc(gi, gs, mi, ms, start, model, 100, 1e-6)
         except cv2.error:
-            A = None
-            continue
-        if np.all(np.isfinite(A)) and cc >= min_cc:
-            break
-        A = None
+            return None, float("nan")
+        return (R, c) if np.all(np.isfinite(R)) else (None, c)
+
+    # ECC from the given start and from phase correlation, the better kept; ORB + RANSAC if neither holds
+    A, cc = None, float("nan")
+    starts = []
+    if init is not None and np.all(np.isfinite(init)):
+        starts.append(S @ np.asarray(init, np.float64) @ np.linalg.inv(S))
+    shift, resp = _phase_init(gi, gs)
+    if resp >= 0.02:
+        starts.append(shift)
+    for start in starts:
+        R, c = refined(start)
+        if R is not None and c >= min_cc and not (A is not None and c <= cc):
+            A, cc = R, c
+        elif A is None and not np.isfinite(cc):
+            cc = c
+    if A is None:
+        start = _feature_init(gi, gs, mi, ms)
+        if start is not None:
+            R, c = refined(start)
+            if R is not None and c >= min_cc:
+                A, cc = R, c
+            else:
+                cc = c
     if A is None:
         return None, cc
-    S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
     A = np.linalg.inv(S) @ A @ S
     A /= A[2, 2]
     # a misalignment that throws the frame centre out of the frame is not a registration
@@ -402,7 +419,8 @@ def residual_jitter(stabilized_frames: Iterable[np.ndarray], ideal_frames: Itera
         elif (g.shape[1], g.shape[0]) != size:
             raise InputError(f"ideal frame {len(mats)} is {g.shape[1]}x{g.shape[0]}, not {size[0]}x{size[1]}")
         s = _match_size(s, g.shape)
-        A, cc = register_to_ideal(s, g, max_side=max_side, model=model, min_cc=min_cc)
+        prev = next((m for m in reversed(mats[-1:]) if np.all(np.isfinite(m))), None)
+        A, cc = register_to_ideal(s, g, max_side=max_side, model=model, min_cc=min_cc, init=prev)
         mats.append(A if A is not None else np.full((3, 3), np.nan))
         ccs.append(cc)
     n = len(mats)
