@@ -138,7 +138,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
                 if total is not None and abs(len(reports) - total) > 1:
                     raise InputError(f"transforms log {from_transforms} has {len(reports)} frames but {src} has {total}")
             else:
-                reports = _analyze(prefetch(source.frames(planes=True)), cfg, size, progress, meta["total"])
+                reports = _analyze(source.frames(planes=True), cfg, size, progress, meta["total"])
             decode_errors = list(source.decode_errors)
             if not reports:
                 raise InputError(f"{src} has no video frames")
@@ -148,7 +148,7 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
                 # a decoder that yields more frames on the second pass reuses the last correction
                 pairs = ((fr, plan.correction[min(i, last)], plan.trajectory[min(i, last)])
                          for i, fr in enumerate(prefetch(again.frames(planes=True))))
-                n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress, meters=meters)
+                n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress, meters=meters, warp_here=True)
     seconds = time.perf_counter() - t0
     summary = summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
     summary["passes"] = 1 if lookahead is not None else 2
@@ -183,11 +183,20 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
 
 
 def _analyze(frames, cfg: Config, size, progress: Progress, total: int | None) -> list[FrameReport]:
-    """First pass of a two-pass run: one report per frame (analysed from the luma plane when there is one)."""
+    """First pass of a two-pass run: one report per frame (analysed from the luma plane when there is one).
+
+    Two threads share the work: decoding and analysis-frame preparation, then
+    features and fit (this thread).
+    """
     analyzer = MotionAnalyzer(cfg, *size)
     reports: list[FrameReport] = []
-    for n, fr in enumerate(frames):
-        reports.append(analyzer.analyze(fr.luma, n, fr.time))
+
+    def prepared():
+        for fr in frames:
+            yield fr.time, analyzer.prepare(fr.luma)
+
+    for n, (t, gray) in enumerate(prefetch(prepared())):
+        reports.append(analyzer.analyze(None, n, t, gray=gray))
         progress("analyze", n + 1, total)
     return reports
 
@@ -265,10 +274,12 @@ def with_neighbours(frames, k: int):
 
 
 def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Progress, stage="render",
-            meters=None) -> int:
+            meters=None, warp_here: bool = False) -> int:
     """Warp and encode ``(source_frame, correction, trajectory)`` triples; returns frames written.
 
-    Warping runs in the writer thread, beside the encoder.  Both outputs are
+    Warping runs in the writer thread, beside the encoder, or (``warp_here``,
+    when this thread has nothing else to do) in this thread, so that warping
+    the next frame overlaps encoding the last.  Both outputs are
     written atomically: on any exception neither replaces an existing file.
     A filling border policy composes each frame from its neighbours, so the
     frames go through a window of them first.
@@ -291,10 +302,14 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
     if renderer.fills:
         frames = with_neighbours(frames, renderer.policy.neighbours)
 
-    def write(item):
+    def compose(item):
         fr, correction = item[:2]
         img, is_planes = renderer.render(fr, correction, planes=sink.takes_i420,
                                          neighbours=item[3] if len(item) > 3 else None)
+        return fr, img, is_planes
+
+    def write(item):
+        fr, img, is_planes = item if warp_here else compose(item)
         if meters is not None:
             meters[0].push(fr.luma)
             meters[1].push(_luma(img, is_planes))
@@ -308,7 +323,7 @@ def _render(source, dst, panels, frames, cfg: Config, size, meta, progress: Prog
 
     with ThreadedVideo([sink, panel_sink], write) as out:
         for item in frames:
-            out.submit(item)
+            out.submit(compose(item) if warp_here else item)
             progress(stage, out.submitted, meta["total"])
     meta["fill"] = renderer.fill_summary()
     return out.submitted
