@@ -340,18 +340,15 @@ def register_to_ideal(stabilized: np.ndarray, ideal: np.ndarray, *, max_side: in
         starts.append(shift)
     for start in starts:
         R, c = refined(start)
-        if R is not None and c >= min_cc and not (A is not None and c <= cc):
+        if R is not None and c >= min_cc and (A is None or c > cc):
             A, cc = R, c
-        elif A is None and not np.isfinite(cc):
-            cc = c
+        elif A is None:
+            cc = c  # the failed attempt's correlation, reported if nothing holds
     if A is None:
         start = _feature_init(gi, gs, mi, ms)
         if start is not None:
             R, c = refined(start)
-            if R is not None and c >= min_cc:
-                A, cc = R, c
-            else:
-                cc = c
+            A, cc = (R, c) if R is not None and c >= min_cc else (None, c)
     if A is None:
         return None, cc
     A = np.linalg.inv(S) @ A @ S
@@ -400,6 +397,7 @@ def residual_jitter(stabilized_frames: Iterable[np.ndarray], ideal_frames: Itera
         raise OptionError(f"max_side must be at least 32, got {max_side!r}")
     it_s, it_i = iter(stabilized_frames), iter(ideal_frames)
     mats, ccs = [], []
+    last_good = None  # the latest registration found: where ECC starts for the next frame
     size = None
     stab_size = None
     longer = None
@@ -419,8 +417,8 @@ def residual_jitter(stabilized_frames: Iterable[np.ndarray], ideal_frames: Itera
         elif (g.shape[1], g.shape[0]) != size:
             raise InputError(f"ideal frame {len(mats)} is {g.shape[1]}x{g.shape[0]}, not {size[0]}x{size[1]}")
         s = _match_size(s, g.shape)
-        prev = next((m for m in reversed(mats[-1:]) if np.all(np.isfinite(m))), None)
-        A, cc = register_to_ideal(s, g, max_side=max_side, model=model, min_cc=min_cc, init=prev)
+        A, cc = register_to_ideal(s, g, max_side=max_side, model=model, min_cc=min_cc, init=last_good)
+        last_good = A if A is not None else last_good
         mats.append(A if A is not None else np.full((3, 3), np.nan))
         ccs.append(cc)
     n = len(mats)
