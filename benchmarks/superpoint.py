@@ -337,12 +337,7 @@ def main(argv=None) -> int:
         res = {"load_average": os.getloadavg(), "defaults_frames": args.defaults_frames, "repeat": args.repeat}
         print(f"defaults, end to end on 640x360, load average {os.getloadavg()[0]:.1f}:")
         res["defaults"] = bench_defaults(args)
-        print(_tables(res))
-        print(f"\nCommand: `{C.command(__name__, argv)}`")
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(res, fh, indent=1)
-        return 0
+        return _report(res, argv, args.json)
     try:
         import torch
     except ImportError:
@@ -394,10 +389,15 @@ def main(argv=None) -> int:
                      dict(channel="superpoint", deep_runtime="onnx", hybrid_interval=args.interval, deep_width=8192,
                           **sp))]
         res["e2e"] = bench_e2e(args, e2e)
+    return _report(res, argv, args.json)
+
+
+def _report(res: dict, argv, json_path: str) -> int:
+    """Print the tables and the command that produced them; write the raw results to ``json_path`` if given."""
     print(_tables(res))
     print(f"\nCommand: `{C.command(__name__, argv)}`")
-    if args.json:
-        with open(args.json, "w") as fh:
+    if json_path:
+        with open(json_path, "w") as fh:
             json.dump(res, fh, indent=1)
     return 0
 
