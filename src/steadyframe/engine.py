@@ -75,7 +75,7 @@ class PathStep:
 
 
 def weak_radius(radius: int) -> int:
-    """Radius of the lightly smoothed path that crop policies fall back on: a fifth of the smoother's.
+    """Radius of the lightly smoothed path that crop policies fall back on: half the smoother's.
 
     It removes shake faster than about ``radius / 2.5`` frames a cycle (vibration,
     impacts, footsteps) while following slower sway, so it needs little zoom.

@@ -157,15 +157,15 @@ def _smooth_bound(values: np.ndarray, radius: int, *, below: bool) -> np.ndarray
     sigma ``radius / 2`` truncated at ``+- radius``: every average it takes is
     of values no larger (smaller) than the frame's own.
     """
-    from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
+    from ._filters import correlate, running_extreme
 
     r = int(radius)
     if r <= 0 or len(values) < 2:
         return values.copy()
-    run = (minimum_filter1d if below else maximum_filter1d)(values, 2 * r + 1, mode="nearest")
+    run = running_extreme(values, r, below=below)
     k = np.arange(-r, r + 1, dtype=np.float64)
     wts = np.exp(-0.5 * (k / (r / 2.0)) ** 2)
-    out = correlate1d(run, wts / wts.sum(), mode="nearest")
+    out = correlate(run, wts / wts.sum(), ends="nearest")
     return np.minimum(out, values) if below else np.maximum(out, values)
 
 

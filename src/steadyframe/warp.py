@@ -248,12 +248,12 @@ def crop_zooms(corrections, size: tuple[int, int], *, mode: str = "crop",
     r = int(radius)
     if r <= 0:
         return req
-    from scipy.ndimage import correlate1d, maximum_filter1d  # only adaptive zoom needs scipy
+    from ._filters import correlate, running_extreme
 
-    run = maximum_filter1d(req, 2 * r + 1, mode="nearest")
+    run = running_extreme(req, r, below=False)
     k = np.arange(-r, r + 1, dtype=np.float64)
     wts = np.exp(-0.5 * (k / (r / 2.0)) ** 2)
-    num = correlate1d(run, wts, mode="constant", cval=0.0)
-    den = correlate1d(np.ones(n), wts, mode="constant", cval=0.0)
+    num = correlate(run, wts, ends="zero")
+    den = correlate(np.ones(n), wts, ends="zero")
     z = np.maximum(num / den, req)
     return np.clip(z, 1.0, max_zoom)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._filters import correlate
 from ._base import SMOOTHERS, Smoother, WindowStream
 
 __all__ = ["GaussianSmoother", "gaussian_weights", "window_smooth"]
@@ -48,11 +49,9 @@ def window_smooth(path: np.ndarray, weights: np.ndarray) -> np.ndarray:
     ones = np.ones(path.shape[0])
 
     def corr(x, w):
-        # zero-padded correlation along axis 0 (numpy only: scipy.ndimage costs 0.2 s to import)
+        # zero-padded correlation along axis 0, column by column
         x2 = x.reshape(len(x), -1)
-        n, r = len(x2), (len(w) - 1) // 2
-        out = np.stack([np.convolve(x2[:, j], w[::-1])[r:r + n] for j in range(x2.shape[1])], axis=1)
-        return out.reshape(x.shape)
+        return np.stack([correlate(x2[:, j], w, ends="zero") for j in range(x2.shape[1])], axis=1).reshape(x.shape)
 
     s0, s1, s2 = corr(ones, weights), corr(ones, weights * k), corr(ones, weights * k * k)
     m0, m1 = corr(path, weights), corr(path, weights * k)
