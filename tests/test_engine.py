@@ -22,7 +22,7 @@ import pytest
 
 from steadyframe.config import build_config
 from steadyframe.engine import PathFollower, Stabilizer, one_pass_lookahead, plan_clip
-from steadyframe.warp import required_zoom
+from steadyframe.warp import required_zoom, zoom_matrix
 
 GOLDEN = np.load(Path(__file__).parent / "data" / "engine_golden.npz")
 SIZE = tuple(int(v) for v in GOLDEN["size"])
@@ -139,6 +139,22 @@ def test_crop_and_adaptive_keep_borders_out_with_a_bounded_lookahead(border, loo
     assert zoom.max() > 1.01  # the shake needed a zoom: the test is not vacuous
     if border == "crop":
         assert np.all(np.diff(zoom) >= -1e-6)  # a crop never zooms back out mid-clip
+
+
+@pytest.mark.parametrize("border", ["crop", "adaptive"])
+@pytest.mark.parametrize("lookahead", [None, 0, 10])
+def test_no_border_even_where_the_weak_path_needs_more_than_max_zoom(border, lookahead):
+    """A zoom cap below what the shake needs: the correction is eased towards none, never a border."""
+    cfg = build_config(border=border, max_zoom=1.02, lookahead=lookahead, radius=10)
+    motions = _shaky_motions()
+    W, zoom = _follow(cfg, motions, lookahead, zoom=True)
+    assert zoom.max() <= 1.02 + 1e-9
+    assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6), required_zoom(W, SIZE).max()
+    # not vacuous: the cap was binding, and the output is still corrected, not the input zoomed
+    free, _ = _follow(build_config(border="black", lookahead=lookahead, radius=10), motions, lookahead, zoom=True)
+    assert required_zoom(free, SIZE).max() > 1.1
+    unzoomed = np.linalg.inv(zoom_matrix(zoom.max(), SIZE))[None] @ W
+    assert np.mean([_corner_error(w[None], np.eye(3)[None]) > 0.5 for w in unzoomed]) > 0.5
 
 
 def test_stabilizer_holds_at_most_lookahead_plus_one_frames():

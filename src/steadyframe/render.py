@@ -175,7 +175,8 @@ class _FitStream(ZoomStream):
     The zoom rises at once to what the weak path needs (never above
     ``max_zoom``) and, for ``adaptive``, eases back out over about ``radius``
     frames; the share of the strong path drops at once when a frame needs it
-    and recovers over about ``radius / 2`` frames.
+    and recovers over about ``radius / 2`` frames, and so does the share of
+    the correction kept where even the weak path needs more than ``max_zoom``.
     """
 
     def __init__(self, policy: "CropBorder", *, hold: bool):
@@ -185,6 +186,7 @@ class _FitStream(ZoomStream):
         self._rise = 1.0 / policy.share_radius
         self._zoom = 1.0
         self._share = 1.0
+        self._kept = 1.0
 
     def step(self, correction: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         Ws = np.asarray(correction, dtype=np.float64)[None]
@@ -193,8 +195,13 @@ class _FitStream(ZoomStream):
         self._zoom = max(need, 1.0 + self._decay * (self._zoom - 1.0), 1.0)
         fits = float(share_that_fits(Ws, Ww, self._zoom, self._size)[0])
         self._share = min(fits, self._share + self._rise)
-        out = zoom_matrix(self._zoom, self._size) @ _blend(Ws, Ww, self._share, self._size)[0]
-        return out, self._zoom
+        out = _blend(Ws, Ww, self._share, self._size)
+        # where even the weak path needs more than max_zoom, ease towards no correction
+        kept = float(share_that_fits(out, np.eye(3)[None], self._zoom, self._size)[0])
+        self._kept = min(kept, self._kept + self._rise)
+        if self._kept < 1.0:
+            out = _blend(out, np.eye(3)[None], self._kept, self._size)
+        return zoom_matrix(self._zoom, self._size) @ out[0], self._zoom
 
 
 @BORDERS.register("crop")
@@ -207,10 +214,11 @@ class CropBorder(BorderPolicy):
     the least that covers every frame of the weak path (at most
     ``max_zoom``); each frame then takes the largest share of the smoothed
     path that the zoom still covers, the share varying smoothly over about
-    ``radius / 2`` frames.  So the output keeps as much of the field of view as
-    the shake allows, is as steady as the smoother makes it wherever that
-    fits, and never shows a border (unless even the weak path needs more than
-    ``max_zoom``).
+    ``radius / 2`` frames.  Where even the weak path needs more than
+    ``max_zoom``, the correction itself is eased towards none, as much as that
+    zoom needs (the shake shows there, a border does not).  So the output
+    keeps as much of the field of view as the shake allows, is as steady as
+    the smoother makes it wherever that fits, and never shows a border.
     """
 
     name: ClassVar[str] = "crop"
@@ -231,7 +239,13 @@ class CropBorder(BorderPolicy):
         Ww = W if weak is None else np.asarray(weak, dtype=np.float64).reshape(-1, 3, 3)
         zoom = self._zoom_plan(W, Ww)
         share = _smooth_bound(share_that_fits(W, Ww, zoom, self.size), self.share_radius, below=True)
-        return self.apply(_blend(W, Ww, share, self.size), zoom), zoom
+        out = _blend(W, Ww, share, self.size)
+        if np.any(required_zoom(Ww, self.size) > zoom + 1e-9):
+            # even the weak path needs more than max_zoom somewhere: ease it towards no correction there
+            none = np.broadcast_to(np.eye(3), out.shape)
+            kept = _smooth_bound(share_that_fits(out, none, zoom, self.size), self.share_radius, below=True)
+            out = _blend(out, none, kept, self.size)
+        return self.apply(out, zoom), zoom
 
     @property
     def share_radius(self) -> int:
