@@ -313,13 +313,15 @@ class RenderConfig:
         A further zoom in percent on top of the border policy's (negative
         zooms out), as vid.stab's ``zoom``.
     interpolation : {"nearest", "linear", "cubic"}
+        Resampling of the warp: ``cubic`` (bicubic luma, bilinear chroma on
+        I420 video) keeps the picture sharper, ``linear`` is faster.
     codec : {"h264", "ffv1", "mjpeg", "hevc"}
     """
 
     border: str = "crop"
     max_zoom: float = 1.5
     extra_zoom: float = 0.0
-    interpolation: str = "linear"
+    interpolation: str = "cubic"
     codec: str = "h264"
     crf: int = 20
     preset: str = "veryfast"
@@ -403,7 +405,7 @@ PRESETS: dict[str, Config] = {
         channel=ChannelConfig(name="klt", max_keypoints=400, klt_min_tracks=100),
         fit=FitConfig(model="similarity", iterations=200),
         smooth=SmoothConfig(method="kalman", radius=10, lookahead=0),
-        render=RenderConfig(border="replicate", preset="ultrafast"),
+        render=RenderConfig(border="replicate", interpolation="linear", preset="ultrafast"),
         preset="realtime",
     ),
 }
@@ -456,7 +458,8 @@ OPTIONS: dict[str, Option] = {
     "max_angle": Option("smooth", "max_angle", "largest correction rotation", metavar="DEG"),
     "border": Option("render", "border", "border policy", "border"),
     "extra_zoom": Option("render", "extra_zoom", "further zoom on top of the border policy's", metavar="PERCENT"),
-    "interpolation": Option("render", "interpolation", "interpolation of the warp", ("nearest", "linear", "cubic")),
+    "interpolation": Option("render", "interpolation", "interpolation of the warp (cubic: sharper, linear: faster)",
+                            ("nearest", "linear", "cubic")),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
     "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),

@@ -117,8 +117,8 @@ def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | 
     """Packed I420 planes ``(H * 3 // 2, W)`` warped as :func:`warp_frame` warps BGR.
 
     Luma is warped by ``matrix`` and each chroma plane by
-    :func:`chroma_matrix`; ``black`` borders are video black (Y 16, U = V = 128,
-    limited range).  ``H`` and ``W`` must be even.  The result decodes to what
+    :func:`chroma_matrix` (bilinear when luma is bicubic); ``black`` borders
+    are video black (Y 16, U = V = 128, limited range).  ``H`` and ``W`` must be even.  The result decodes to what
     warping the BGR picture gives, up to chroma resampling.
     """
     if yuv.ndim != 2 or (2 * yuv.shape[0]) % 3 or yuv.shape[1] % 2 or (2 * yuv.shape[0] // 3) % 2:
@@ -130,6 +130,8 @@ def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | 
         raise ValueError(f"out must be a C-contiguous {yuv.shape} {yuv.dtype} array, got {out.shape} {out.dtype}")
     warp_frame(yuv[:h], matrix, border, out[:h], fill=16, interpolation=interpolation)
     Mc = chroma_matrix(matrix)
+    # the half-resolution chroma planes carry little detail: bicubic there costs time for no visible gain
+    interpolation = "linear" if interpolation == "cubic" else interpolation
     src_flat = np.ascontiguousarray(yuv).reshape(-1)
     dst_flat = out.reshape(-1)  # a view: ``out`` is C-contiguous (empty_like, or checked below)
     n = (h // 2) * (w // 2)
