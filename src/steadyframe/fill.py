@@ -61,6 +61,9 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
         raise ValueError(f"unknown interpolation {interpolation!r}")
     h, w = image.shape[:2]
     out = warp_frame(image, correction, "black", interpolation=interpolation)
+    # the filled band is mostly a thin edge: its neighbours are resampled bilinearly (bicubic would
+    # cost several full-frame warps per output frame for detail the band's median does not keep)
+    band_interp = "linear" if interpolation == "cubic" else interpolation
     own = coverage((w, h), correction)
     holes = ~own
     if stats is not None:
@@ -81,7 +84,7 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
         if (count >= max_candidates).all():
             break
         Mb = Ti @ np.asarray(M, dtype=np.float64)
-        warped = cv2.warpPerspective(img_j, Mb, (int(x1 - x0), int(y1 - y0)), flags=INTERPOLATIONS[interpolation],
+        warped = cv2.warpPerspective(img_j, Mb, (int(x1 - x0), int(y1 - y0)), flags=INTERPOLATIONS[band_interp],
                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         cov = cv2.warpPerspective(np.full(img_j.shape[:2], 255, np.uint8), Mb, (int(x1 - x0), int(y1 - y0)),
                                   flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
@@ -99,7 +102,7 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
     if stats is not None:
         stats["unfilled"] = float(none.sum()) / float(h * w)
     if none.any():  # the last resort: the frame's own edge, replicated
-        rep = warp_frame(image, correction, "replicate", interpolation=interpolation)
+        rep = warp_frame(image, correction, "replicate", interpolation=band_interp)
         filled[none] = rep[ys[none], xs[none]]
     band = out.astype(np.float32)
     band[ys, xs] = filled
@@ -111,6 +114,6 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
         if near.any():
             # what the fill would be there: the same median, from the nearest neighbour's view
             img_j, M = neighbours[0] if neighbours else (image, correction)
-            alt = warp_frame(img_j, M, "replicate", interpolation=interpolation).astype(np.float32)
+            alt = warp_frame(img_j, M, "replicate", interpolation=band_interp).astype(np.float32)
             band[near] = alpha[near] * band[near] + (1.0 - alpha[near]) * alt[near]
     return np.clip(band + 0.5, 0, 255).astype(np.uint8)
