@@ -264,10 +264,11 @@ class PathFollower:
             if self._weak is not None:
                 weak, _ = clamp_corrections(corrections(C, from_params(self._weak.smooth(P), self.size)), self.size,
                                             **self._clamp)
+        planned_scale = _linear_scale(W) if self._plans else None
         W, zoom = self.border.plan(W, weak)
         zoom = np.asarray(zoom, dtype=np.float64)
-        if self._plans:
-            zoom = zoom / crop
+        if self._plans:  # the planned window's own scale: 1 / crop, give or take its proximity limit
+            zoom = zoom * planned_scale
         if self._extra is not None:
             W = self._extra[None] @ W
             zoom = zoom * self._extra[0, 0]
@@ -282,8 +283,9 @@ class PathFollower:
         for idx, W in ready:
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
+            scale = float(_linear_scale(W[None])[0])
             W, zoom = self._extended(*self._zooms.step(W))  # the crop keeps borders out: a safety net only
-            out.append(PathStep(i, C, unzoom @ W @ C, W, zoom / self._crop))
+            out.append(PathStep(i, C, unzoom @ W @ C, W, zoom * scale))
         return out
 
     def _extended(self, W: np.ndarray, zoom: float) -> tuple[np.ndarray, float]:
@@ -309,6 +311,13 @@ class PathFollower:
             W, zoom = self._extended(*self._zooms.step(W, Ww))
             out.append(PathStep(i, C, S, W, zoom))
         return out
+
+
+def _linear_scale(W: np.ndarray) -> np.ndarray:
+    """Per correction (N, 3, 3), the zoom it applies: ``sqrt(|det|)`` of its linear part (N,)."""
+    W = np.asarray(W, dtype=np.float64).reshape(-1, 3, 3)
+    W = W / W[:, 2:3, 2:3]
+    return np.sqrt(np.abs(np.linalg.det(W[:, :2, :2])))
 
 
 def plan_clip(motions: Iterable[np.ndarray] | np.ndarray, size: tuple[int, int], cfg: Config) -> PathPlan:

@@ -83,11 +83,12 @@ def test_engine_runs_l1_with_a_fixed_or_automatic_crop_offline_and_live():
         assert np.all(required_zoom(plan.correction, SIZE) <= 1.0 + 1e-6)
         assert plan.zoom.min() > 1.0
     fixed = plan_clip(m, SIZE, build_config(smoother="l1", crop_ratio=0.9, border="black"))
-    np.testing.assert_allclose(fixed.zoom, 1 / 0.9)
     # the corrections are the crop zoom composed with an update transform of scale ~1
     inner = np.linalg.inv(zoom_matrix(1 / 0.9, SIZE))[None] @ fixed.correction
     scale = np.sqrt(np.abs(np.linalg.det(inner[:, :2, :2])))
     assert np.all(np.abs(scale - 1) <= 0.021)
+    # and the reported zoom is the one applied: the crop's, times the update's own scale
+    np.testing.assert_allclose(fixed.zoom, scale / 0.9, rtol=1e-9)
 
 
 def test_a_window_highs_leaves_unsolved_at_first_is_solved_by_its_interior_point_method(caplog):
