@@ -282,11 +282,9 @@ def uncovered_fractions(corrections, size: tuple[int, int]):
 
 def correction_scales(corrections):
     """Per frame, the linear scale ``sqrt(|det A|)`` of a correction (A its 2x2 part, normalised)."""
-    import numpy as np
+    from steadyframe.warp import linear_scale
 
-    W = np.asarray(corrections, np.float64).reshape(-1, 3, 3)
-    W = W / W[:, 2:3, 2:3]
-    return np.sqrt(np.abs(np.linalg.det(W[:, :2, :2])))
+    return linear_scale(corrections)
 
 
 # ------------------------------------------------------------------ measuring an output

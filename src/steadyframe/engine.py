@@ -35,7 +35,7 @@ from .render import BorderPolicy, Renderer, make_border
 from .smoothing import make_smoother
 from .trajectory import clamp_corrections, corrections, from_params, to_params
 from .types import FrameReport, OptionError, SteadyframeError
-from .warp import zoom_matrix
+from .warp import linear_scale, zoom_matrix
 
 __all__ = ["PathPlan", "PathStep", "PathFollower", "plan_clip", "Stabilizer", "StabilizedFrame",
            "stream_lookahead", "one_pass_lookahead", "auto_crop", "check_config"]
@@ -264,7 +264,7 @@ class PathFollower:
             if self._weak is not None:
                 weak, _ = clamp_corrections(corrections(C, from_params(self._weak.smooth(P), self.size)), self.size,
                                             **self._clamp)
-        planned_scale = _linear_scale(W) if self._plans else None
+        planned_scale = linear_scale(W) if self._plans else None
         W, zoom = self.border.plan(W, weak)
         zoom = np.asarray(zoom, dtype=np.float64)
         if self._plans:  # the planned window's own scale: 1 / crop, give or take its proximity limit
@@ -283,7 +283,7 @@ class PathFollower:
         for idx, W in ready:
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
-            scale = float(_linear_scale(W[None])[0])
+            scale = float(linear_scale(W[None])[0])
             W, zoom = self._extended(*self._zooms.step(W))  # the crop keeps borders out: a safety net only
             out.append(PathStep(i, C, unzoom @ W @ C, W, zoom * scale))
         return out
@@ -311,13 +311,6 @@ class PathFollower:
             W, zoom = self._extended(*self._zooms.step(W, Ww))
             out.append(PathStep(i, C, S, W, zoom))
         return out
-
-
-def _linear_scale(W: np.ndarray) -> np.ndarray:
-    """Per correction (N, 3, 3), the zoom it applies: ``sqrt(|det|)`` of its linear part (N,)."""
-    W = np.asarray(W, dtype=np.float64).reshape(-1, 3, 3)
-    W = W / W[:, 2:3, 2:3]
-    return np.sqrt(np.abs(np.linalg.det(W[:, :2, :2])))
 
 
 def plan_clip(motions: Iterable[np.ndarray] | np.ndarray, size: tuple[int, int], cfg: Config) -> PathPlan:

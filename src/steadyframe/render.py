@@ -197,7 +197,8 @@ class _FitStream(ZoomStream):
         self._share = min(fits, self._share + self._rise)
         out = _blend(Ws, Ww, self._share, self._size)
         # where even the weak path needs more than max_zoom, ease towards no correction
-        kept = float(share_that_fits(out, np.eye(3)[None], self._zoom, self._size)[0])
+        fits_all = required_zoom(out, self._size)[0] <= self._zoom
+        kept = 1.0 if fits_all else float(share_that_fits(out, np.eye(3)[None], self._zoom, self._size)[0])
         self._kept = min(kept, self._kept + self._rise)
         if self._kept < 1.0:
             out = _blend(out, np.eye(3)[None], self._kept, self._size)

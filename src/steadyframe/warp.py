@@ -20,7 +20,7 @@ import numpy as np
 
 from .types import OptionError
 
-__all__ = ["BORDERS", "warp_frame", "warp_i420", "chroma_matrix", "zoom_matrix", "required_zoom",
+__all__ = ["BORDERS", "warp_frame", "warp_i420", "chroma_matrix", "zoom_matrix", "required_zoom", "linear_scale",
            "crop_zooms"]
 
 BORDERS: tuple[str, ...] = ("black", "replicate", "reflect", "crop", "adaptive")
@@ -174,6 +174,13 @@ def zoom_matrix(scale: float, size: tuple[int, int]) -> np.ndarray:
     return np.array([[s, 0.0, cx * (1.0 - s)],
                      [0.0, s, cy * (1.0 - s)],
                      [0.0, 0.0, 1.0]])
+
+
+def linear_scale(corrections) -> np.ndarray:
+    """Per correction (N, 3, 3), the zoom it applies: ``sqrt(|det|)`` of its normalised linear part (N,)."""
+    W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
+    W = W / W[:, 2:3, 2:3]
+    return np.sqrt(np.abs(np.linalg.det(W[:, :2, :2])))
 
 
 def required_zoom(corrections, size: tuple[int, int]) -> np.ndarray:
