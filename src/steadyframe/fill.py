@@ -18,7 +18,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from .warp import INTERPOLATIONS, warp_frame
+from .warp import INTERPOLATIONS, detail_interpolation, warp_frame
 
 __all__ = ["fill_uncovered", "coverage"]
 
@@ -63,7 +63,7 @@ def fill_uncovered(image: np.ndarray, correction: np.ndarray,
     out = warp_frame(image, correction, "black", interpolation=interpolation)
     # the filled band is mostly a thin edge: its neighbours are resampled bilinearly (bicubic would
     # cost several full-frame warps per output frame for detail the band's median does not keep)
-    band_interp = "linear" if interpolation == "cubic" else interpolation
+    band_interp = detail_interpolation(interpolation)
     own = coverage((w, h), correction)
     holes = ~own
     if stats is not None:

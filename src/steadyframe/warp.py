@@ -131,7 +131,7 @@ def warp_i420(yuv: np.ndarray, matrix, border: str = "black", out: np.ndarray | 
     warp_frame(yuv[:h], matrix, border, out[:h], fill=16, interpolation=interpolation)
     Mc = chroma_matrix(matrix)
     # the half-resolution chroma planes carry little detail: bicubic there costs time for no visible gain
-    interpolation = "linear" if interpolation == "cubic" else interpolation
+    interpolation = detail_interpolation(interpolation)
     src_flat = np.ascontiguousarray(yuv).reshape(-1)
     dst_flat = out.reshape(-1)  # a view: ``out`` is C-contiguous (empty_like, or checked below)
     n = (h // 2) * (w // 2)
@@ -174,6 +174,11 @@ def zoom_matrix(scale: float, size: tuple[int, int]) -> np.ndarray:
     return np.array([[s, 0.0, cx * (1.0 - s)],
                      [0.0, s, cy * (1.0 - s)],
                      [0.0, 0.0, 1.0]])
+
+
+def detail_interpolation(interpolation: str) -> str:
+    """The interpolation for picture parts that carry little detail (chroma, filled bands): bicubic becomes bilinear."""
+    return "linear" if interpolation == "cubic" else interpolation
 
 
 def linear_scale(corrections) -> np.ndarray:
