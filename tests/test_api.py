@@ -145,3 +145,26 @@ def test_one_pass_equals_two_pass(shaky_clip_lossless, tmp_path):
     motions = np.stack([r.motion for r in res.reports[1:]])
     two = plan_clip(motions, shaky_clip_lossless["clip"].size, cfg)
     np.testing.assert_allclose(res.plan.correction, two.correction, atol=1e-7)
+
+
+class _Cancelled(Exception):
+    pass
+
+
+@pytest.mark.parametrize("stage,lookahead", [("analyze", None), ("render", None), ("stabilize", 10)])
+def test_an_exception_from_progress_stops_the_run_and_its_reading_thread(shaky_clip, tmp_path, stage, lookahead):
+    """A progress callback may cancel a run by raising: the exception comes
+    out of stabilize(), no output appears, and the decoding thread is gone
+    before the source is closed (it used to read on from a closed file)."""
+    import threading
+
+    def cancel(st, done, total):
+        if st == stage and done == 3:
+            raise _Cancelled
+
+    out = tmp_path / "o.mp4"
+    kw = {} if lookahead is None else {"lookahead": lookahead}
+    with pytest.raises(_Cancelled):
+        stabilize(shaky_clip["shaky"], out, progress=cancel, **kw)
+    assert not out.exists()
+    assert not [t for t in threading.enumerate() if t.name == "sf-prefetch" and t.is_alive()]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import time
 from collections import deque
+from contextlib import closing
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
@@ -143,11 +144,12 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
             if not reports:
                 raise InputError(f"{src} has no video frames")
             plan = plan_clip((r.motion for r in reports[1:]), size, cfg)
-            with open_source(src) as again:
+            # (the reading thread stops before the source closes, whatever happens)
+            with open_source(src) as again, closing(prefetch(again.frames(planes=True))) as decoded:
                 last = len(plan.correction) - 1
                 # a decoder that yields more frames on the second pass reuses the last correction
                 pairs = ((fr, plan.correction[min(i, last)], plan.trajectory[min(i, last)])
-                         for i, fr in enumerate(prefetch(again.frames(planes=True))))
+                         for i, fr in enumerate(decoded))
                 n_out = _render(again, dst, panels, pairs, cfg, size, meta, progress, meters=meters, warp_here=True)
     seconds = time.perf_counter() - t0
     summary = summarize(reports, plan, size, seconds=seconds, channel=cfg.channel.name)
@@ -195,9 +197,10 @@ def _analyze(frames, cfg: Config, size, progress: Progress, total: int | None) -
         for fr in frames:
             yield fr.time, analyzer.prepare(fr.luma)
 
-    for n, (t, gray) in enumerate(prefetch(prepared())):
-        reports.append(analyzer.analyze(None, n, t, gray=gray))
-        progress("analyze", n + 1, total)
+    with closing(prefetch(prepared())) as ahead:
+        for n, (t, gray) in enumerate(ahead):
+            reports.append(analyzer.analyze(None, n, t, gray=gray))
+            progress("analyze", n + 1, total)
     return reports
 
 
@@ -229,8 +232,9 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, l
 
     def corrected():
         def ready():
-            for fr, gray in prefetch(decoded()):
-                yield from stab.push(fr.luma, fr.time, gray=gray, payload=fr)
+            with closing(prefetch(decoded())) as ahead:
+                for fr, gray in ahead:
+                    yield from stab.push(fr.luma, fr.time, gray=gray, payload=fr)
             yield from stab.flush()
 
         for out in ready():
@@ -238,7 +242,9 @@ def _run_one_pass(source, src, dst, panels, cfg: Config, size, meta, progress, l
             steps.append(PathStep(out.index, out.trajectory, out.smoothed, out.correction, out.zoom))
             yield out.payload, out.correction, out.trajectory
 
-    n_out = _render(source, dst, panels, corrected(), cfg, size, meta, progress, stage="stabilize", meters=meters)
+    # (closing the chain stops the reading thread before the caller closes the source)
+    with closing(corrected()) as chain:
+        n_out = _render(source, dst, panels, chain, cfg, size, meta, progress, stage="stabilize", meters=meters)
     if not reports:
         raise InputError(f"{src} has no video frames")
     return reports, PathPlan.from_steps(steps), n_out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from fractions import Fraction
 
 import cv2
@@ -68,3 +69,41 @@ def test_probe_folder(tmp_path):
     info = probe(d)
     assert info.frame_count == 4 and not info.is_live and not info.has_audio
     assert info.path == str(d)
+
+
+def test_closing_a_video_while_another_thread_reads_it_ends_that_read(tmp_path):
+    """Closing from one thread while another decodes stops the reader cleanly.
+
+    (Reading on after FFmpeg freed the container used to raise or crash.)
+    """
+    import random
+    import threading
+
+    from _iosynth import make_clip
+
+    rng = np.random.default_rng(0)
+    path = tmp_path / "noise.mp4"
+    make_clip(path, [rng.integers(0, 255, (180, 320, 3), np.uint8) for _ in range(40)])
+    random.seed(1)
+    problems, counts = [], []
+    for _ in range(25):
+        src = open_source(path)
+        got = []
+
+        def read():
+            try:
+                for f in src.frames(planes=True):
+                    got.append(f.index)
+            except Exception as e:  # noqa: BLE001 - what the test looks for
+                problems.append(repr(e))
+
+        th = threading.Thread(target=read)
+        th.start()
+        time.sleep(random.uniform(0.0, 0.03))
+        src.close()
+        th.join(timeout=10)
+        assert not th.is_alive()
+        counts.append(len(got))
+        assert got == list(range(len(got)))  # in order, no frame twice
+    assert problems == []
+    assert min(counts) < 40  # some reads really were cut short

@@ -12,6 +12,7 @@ import dataclasses
 import os
 import re
 import stat
+import threading
 import time
 from collections import deque
 from fractions import Fraction
@@ -121,6 +122,10 @@ class PyAVFileSource:
         self.src = src
         self._live = live
         self._open_options = open_options or {}
+        # held around every call into the container: closing it (from any
+        # thread) waits for the demux or decode step in progress, and a
+        # reading generator stops at its next step once its container is gone
+        self._lock = threading.Lock()
         self._container, self._stream = self._open()
         self._audio_stream = None
         self._audio_buf: deque | None = None
@@ -243,22 +248,26 @@ class PyAVFileSource:
         last keyframe (:meth:`_recover_tail`) and the frames found beyond the
         last one yielded come out too.
         """
+        container = self._container
         wanted = [self._stream] + ([self._audio_stream] if self._audio_stream is not None else [])
-        packets = self._container.demux(*wanted)
+        packets = container.demux(*wanted)
         video_index = self._stream.index
         bad = 0
         self._yielded = 0
         self._last_pts = None
         while True:
             try:
-                packet = next(packets)
+                with self._lock:
+                    if self._container is not container:  # closed or reopened meanwhile
+                        return
+                    packet = next(packets)
             except StopIteration:
                 break
             except av.FFmpegError as e:
                 self._errors.append(f"reading stopped after packet {self._packet_count}: {_av_reason(e)}")
                 # the demuxer gave up before its end-of-stream packet: drain the decoder
                 # ourselves, or the frames its threads still hold are lost
-                for vf in self._drain():
+                for vf in self._drain(container):
                     self._note(vf)
                     yield vf
                 break
@@ -269,7 +278,10 @@ class PyAVFileSource:
             if packet.size:
                 self._packet_count += 1
             try:
-                frames = packet.decode()
+                with self._lock:
+                    if self._container is not container:
+                        return
+                    frames = packet.decode()
             except av.FFmpegError as e:
                 self._errors.append(f"packet {self._packet_count} could not be decoded: {_av_reason(e)}")
                 bad += 1
@@ -289,9 +301,12 @@ class PyAVFileSource:
                 self._note(vf)
                 yield vf
 
-    def _drain(self) -> list:
+    def _drain(self, container) -> list:
         try:
-            return self._stream.codec_context.decode(None)
+            with self._lock:
+                if self._container is not container:
+                    return []
+                return self._stream.codec_context.decode(None)
         except av.FFmpegError:
             return []
 
@@ -348,8 +363,9 @@ class PyAVFileSource:
         if self._consumed:
             if self._live:
                 raise InputError(f"{self.src}: a live stream can be iterated only once")
-            self._container.close()
-            self._container, self._stream = self._open()
+            with self._lock:
+                self._container.close()
+                self._container, self._stream = self._open()
             self._packet_count = 0
             self._errors = []
             self._gen = self._decode()
@@ -416,10 +432,13 @@ class PyAVFileSource:
         yield from rest
 
     def close(self) -> None:
-        c = getattr(self, "_container", None)
-        if c is not None:
-            c.close()
-            self._container = None
+        lock = getattr(self, "_lock", None)
+        if lock is None:  # failed before opening
+            return
+        with lock:
+            c, self._container = getattr(self, "_container", None), None
+            if c is not None:
+                c.close()
 
 
 # ----------------------------------------------------------------------- image dirs
@@ -507,6 +526,7 @@ class CaptureSource:
             raise InputError(f"{label}: opened but delivered no frame")
         self._first = first
         self._t0 = time.monotonic()
+        self._lock = threading.Lock()  # read and release never overlap (see PyAVFileSource)
         fps = _fps_of(self._cap.get(cv2.CAP_PROP_FPS)) or DEFAULT_FPS
         self.info = VideoInfo(
             path=label,
@@ -528,7 +548,10 @@ class CaptureSource:
         self._first = None
         while True:
             if img is None:
-                ok, img = self._cap.read()
+                with self._lock:
+                    if self._cap is None:  # closed meanwhile
+                        return
+                    ok, img = self._cap.read()
                 if not ok or img is None:
                     return
             pts = max(int(round((time.monotonic() - self._t0) * 1000)), last + 1)
@@ -539,9 +562,10 @@ class CaptureSource:
             last, index, img = pts, index + 1, None
 
     def close(self) -> None:
-        if self._cap is not None:
-            self._cap.release()
-            self._cap = None
+        with self._lock:
+            cap, self._cap = self._cap, None
+            if cap is not None:
+                cap.release()
 
 
 # -------------------------------------------------------------------------- dispatch
