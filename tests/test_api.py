@@ -151,8 +151,9 @@ class _Cancelled(Exception):
     pass
 
 
-@pytest.mark.parametrize("stage,lookahead", [("analyze", None), ("render", None), ("stabilize", 10)])
-def test_an_exception_from_progress_stops_the_run_and_its_reading_thread(shaky_clip, tmp_path, stage, lookahead):
+@pytest.mark.parametrize("stage,options", [("analyze", {"border": "crop"}), ("render", {"border": "crop"}),
+                                           ("stabilize", {}), ("stabilize", {"lookahead": 10})])
+def test_an_exception_from_progress_stops_the_run_and_its_reading_thread(shaky_clip, tmp_path, stage, options):
     """A progress callback may cancel a run by raising: the exception comes
     out of stabilize(), no output appears, and the decoding thread is gone
     before the source is closed (it used to read on from a closed file)."""
@@ -163,8 +164,24 @@ def test_an_exception_from_progress_stops_the_run_and_its_reading_thread(shaky_c
             raise _Cancelled
 
     out = tmp_path / "o.mp4"
-    kw = {} if lookahead is None else {"lookahead": lookahead}
     with pytest.raises(_Cancelled):
-        stabilize(shaky_clip["shaky"], out, progress=cancel, **kw)
+        stabilize(shaky_clip["shaky"], out, progress=cancel, **options)
     assert not out.exists()
     assert not [t for t in threading.enumerate() if t.name == "sf-prefetch" and t.is_alive()]
+
+
+def test_default_run_decodes_once_unless_the_frames_held_would_be_too_many(shaky_clip_lossless, tmp_path,
+                                                                           monkeypatch):
+    """The default decodes a file once; when the frames it would hold exceed the memory budget it
+    decodes twice instead, with the same corrections."""
+    import steadyframe.api as api
+
+    one = stabilize(shaky_clip_lossless["shaky"], tmp_path / "a.mkv")
+    monkeypatch.setattr(api, "ONE_PASS_BUFFER_BYTES", 1)
+    two = stabilize(shaky_clip_lossless["shaky"], tmp_path / "b.mkv")
+    assert (one.summary["passes"], two.summary["passes"]) == (1, 2)
+    w, h = shaky_clip_lossless["clip"].size
+    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float).T
+    pa, pb = one.plan.correction @ corners, two.plan.correction @ corners
+    assert np.abs(pa[:, :2] / pa[:, 2:] - pb[:, :2] / pb[:, 2:]).max() < 0.01
+    assert one.summary["frames_out"] == two.summary["frames_out"] == probe(shaky_clip_lossless["shaky"]).frame_count

@@ -178,3 +178,64 @@ def test_bad_settings_fail_at_construction_not_at_the_first_frame():
         Stabilizer(channel="no-such-channel")
     with pytest.raises(OptionError):
         Stabilizer(border="no-such-border")
+
+
+def _paths(n, radius=10, seed=1):
+    """Smoothed and lightly smoothed corrections of a shaky clip of ``n`` frames."""
+    motions = _shaky_motions(max(n, 1), seed=seed)[:n]
+    strong = _follow(build_config(border="black", radius=radius), motions, None)
+    weak = _follow(build_config(border="black", radius=radius // 2), motions, None)
+    return strong, weak
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 60, 400])
+@pytest.mark.parametrize("max_zoom", [1.5, 1.02])
+@pytest.mark.parametrize("slack", [0, 16])
+def test_adaptive_stream_with_its_lag_gives_the_whole_clip_plan(n, max_zoom, slack):
+    """With ``lag`` (+ slack) corrections ahead, the adaptive policy decides each frame as its
+    whole-clip plan does, never later than that lookahead; with a cap the shake exceeds too."""
+    from steadyframe.render import make_border
+
+    strong, weak = _paths(n)
+    policy = make_border("adaptive", SIZE, max_zoom=max_zoom, radius=10)
+    want, want_zoom = policy.plan(strong, weak)
+    lookahead = policy.lag + slack
+    stream = policy.stream(lookahead)
+    got = []
+    for k, (s, w) in enumerate(zip(strong, weak)):
+        got += stream.push(s, w)
+        assert len(got) >= k + 1 - lookahead  # frame i is out by the push of frame i + lookahead
+    got += stream.flush()
+    assert len(got) == n
+    np.testing.assert_allclose(np.stack([g[0] for g in got]), want, atol=1e-9)
+    np.testing.assert_allclose([g[1] for g in got], want_zoom, atol=1e-12)
+    if n == 400 and max_zoom == 1.5:
+        assert want_zoom.max() - want_zoom.min() > 0.01  # the zoom did follow the path: not vacuous
+
+
+def test_adaptive_stream_memory_stays_bounded():
+    from steadyframe.render import make_border
+
+    strong, weak = _paths(1500)
+    policy = make_border("adaptive", SIZE, radius=10)
+    stream = policy.stream(policy.lag + 16)
+    held = 0
+    for s, w in zip(strong, weak):
+        stream.push(s, w)
+        held = max(held, max(len(v) for v in stream._s.values()))
+    assert held <= 2 * policy.lag + 256 + 16, held
+
+
+def test_default_file_run_is_one_pass_with_the_whole_clip_result():
+    """The default border policy looks a bounded number of frames ahead, so a file is decoded once
+    with the plan the whole clip would give (up to the rounding of the share search)."""
+    cfg = build_config()
+    la = one_pass_lookahead(cfg)
+    assert la is not None and la == 30 + 2 * 30 + 4 * 15 + 16
+    cfg = build_config(radius=10)
+    motions = _shaky_motions(300)
+    whole, zw = _follow(cfg, motions, None, zoom=True)
+    one, zo = _follow(cfg, motions, one_pass_lookahead(cfg), zoom=True)
+    assert _corner_error(one, whole) < 0.01
+    np.testing.assert_allclose(zo, zw, atol=1e-9)
+    assert np.all(required_zoom(one, SIZE) <= 1.0 + 1e-6)

@@ -27,6 +27,10 @@ from .types import FrameReport, InputError, OptionError
 __all__ = ["stabilize", "RunResult", "Stabilizer"]
 
 
+#: Decoded frames a one-pass run of a file may hold while it waits for the path ahead (bytes, as I420).
+ONE_PASS_BUFFER_BYTES = 768 << 20
+
+
 def _no_progress(stage: str, done: int, total: int | None) -> None:
     return None
 
@@ -118,6 +122,9 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     lookahead = None if from_transforms is not None else one_pass_lookahead(cfg)
     meters = _meters() if measure else None
     with open_source(src) as source:
+        if lookahead is not None and cfg.smooth.lookahead is None and source.rereadable \
+                and lookahead * source.width * source.height * 3 // 2 > ONE_PASS_BUFFER_BYTES:
+            lookahead = None  # too many large frames to hold: decode twice instead (the same result)
         if lookahead is None and not source.rereadable:
             if from_transforms is not None:
                 raise OptionError(f"{src} can be read only once: --from-transforms needs a file to read again")

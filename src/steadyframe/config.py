@@ -305,8 +305,9 @@ class RenderConfig:
 
     border : str
         A border policy registered in :data:`steadyframe.render.BORDERS`:
-        ``black``, ``replicate``, ``reflect``, ``crop`` (one zoom, no border
-        ever), ``adaptive`` (a zoom that follows the path) ...
+        ``adaptive`` (the default: no border ever, at a smooth zoom that
+        follows what the path needs), ``crop`` (the same at one zoom for the
+        whole clip), ``fill``, ``black``, ``replicate``, ``reflect`` ...
     max_zoom : float
         Upper bound of the crop zoom (1.0 = none).
     extra_zoom : float
@@ -318,7 +319,7 @@ class RenderConfig:
     codec : {"h264", "ffv1", "mjpeg", "hevc"}
     """
 
-    border: str = "crop"
+    border: str = "adaptive"
     max_zoom: float = 1.5
     extra_zoom: float = 0.0
     interpolation: str = "cubic"

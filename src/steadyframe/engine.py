@@ -31,7 +31,7 @@ import numpy as np
 
 from .analysis import MotionAnalyzer
 from .config import Config, build_config
-from .render import BorderPolicy, Renderer, make_border
+from .render import PLAN_BATCH, BorderPolicy, Renderer, make_border
 from .smoothing import make_smoother
 from .trajectory import clamp_corrections, corrections, from_params, to_params
 from .types import FrameReport, OptionError, SteadyframeError
@@ -132,11 +132,24 @@ def one_pass_lookahead(cfg: Config) -> int | None:
     """
     if cfg.smooth.lookahead is not None:
         return int(cfg.smooth.lookahead)
-    border = make_border(cfg.render.border, (2, 2))
-    lag = make_smoother(cfg.smooth).lag
+    border = make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius))
+    smoother = make_smoother(cfg.smooth)
+    weak = None
+    if getattr(border, "uses_weak_path", False) and not getattr(smoother, "plans_corrections", False):
+        from .config import SmoothConfig
+
+        weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
+    lag = _path_lag(smoother, weak)
     if lag is None or border.needs_whole_path:
         return None
-    return int(lag + (border.lag or 0))
+    # (a policy that looks ahead gets room to work out a few frames at a time)
+    return int(lag + border.lag + PLAN_BATCH) if border.lag else int(lag)
+
+
+def _path_lag(smoother, weak) -> int | None:
+    """Future frames the smoothed paths (the smoother's, and the weak one if any) depend on; None: all."""
+    lags = [smoother.lag] + ([weak.lag] if weak is not None else [])
+    return None if any(v is None for v in lags) else int(max(lags))
 
 
 def check_config(cfg: Config) -> None:
@@ -184,6 +197,21 @@ class PathFollower:
         self.border: BorderPolicy = make_border(cfg.render.border, self.size, max_zoom=cfg.render.max_zoom,
                                                 radius=max(1, cfg.smooth.radius))
         self._plans = bool(getattr(self.smoother, "plans_corrections", False))
+        # a border policy that fits the path into its crop gets a lightly smoothed path beside it
+        # (not for a smoother that holds the camera still: easing would let a locked camera drift)
+        self._weak = None
+        if getattr(self.border, "uses_weak_path", False) and not self._plans \
+                and not getattr(self.smoother, "holds_still", False):
+            from .config import SmoothConfig
+
+            self._weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
+        # a lookahead that covers the path's window and the border policy's gives the offline result:
+        # the paths are then followed with just their own window, the policy gets the rest
+        path_lookahead, border_lookahead = lookahead, None
+        path_lag = _path_lag(self.smoother, self._weak)
+        if lookahead is not None and not self._plans and path_lag is not None and self.border.lag \
+                and lookahead >= path_lag + self.border.lag:
+            path_lookahead, border_lookahead = path_lag, lookahead - path_lag
         if self._plans:  # a path planned under the crop constraint (l1): motions in, corrections out
             from .smoothing.l1_crop import DOF
 
@@ -195,17 +223,11 @@ class PathFollower:
             self._stream = None if lookahead is None else self.smoother.correction_stream(
                 self.size, crop=self._crop, dof=self._dof, lookahead=int(lookahead))
         else:
-            self._stream = None if lookahead is None else self.smoother.stream(int(lookahead))
-        # a border policy that fits the path into its crop gets a lightly smoothed path beside it
-        self._weak = None
-        # (not for a smoother that holds the camera still: easing would let a locked camera drift)
-        if getattr(self.border, "uses_weak_path", False) and not self._plans \
-                and not getattr(self.smoother, "holds_still", False):
-            from .config import SmoothConfig
-
-            self._weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
-            self._weak_stream = None if lookahead is None else self._weak.stream(int(lookahead))
-        self._zooms = None if lookahead is None else self.border.stream()
+            self._stream = None if lookahead is None else self.smoother.stream(int(path_lookahead))
+        if self._weak is not None:
+            self._weak_stream = None if lookahead is None else self._weak.stream(int(path_lookahead))
+        self._zooms = None if lookahead is None else self.border.stream(border_lookahead)
+        self._pending: deque = deque()  # (index, C, smoothed, scale) of frames the border policy has not decided
         self._C = np.eye(3)
         self._angle = 0.0
         self._waiting: deque = deque()   # (index, C) of frames whose smoothed path is not out yet
@@ -244,8 +266,11 @@ class PathFollower:
         """End of the clip: the corrections of every frame still waiting."""
         if self._stream is not None:
             if self._plans:
-                return self._planned(self._stream.flush())
-            return self._steps(self._stream.flush(), self._weak_stream.flush() if self._weak is not None else None)
+                steps = self._planned(self._stream.flush())
+            else:
+                steps = self._steps(self._stream.flush(),
+                                    self._weak_stream.flush() if self._weak is not None else None)
+            return steps + self._decided(self._zooms.flush())
         if not self._waiting:
             return []
         C = np.stack([c for _, c in self._waiting])
@@ -278,14 +303,22 @@ class PathFollower:
         return steps
 
     def _planned(self, ready) -> list[PathStep]:
-        out = []
+        decided = []
         unzoom = np.linalg.inv(zoom_matrix(1.0 / self._crop, self.size))
         for idx, W in ready:
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
-            scale = float(linear_scale(W[None])[0])
-            W, zoom = self._extended(*self._zooms.step(W))  # the crop keeps borders out: a safety net only
-            out.append(PathStep(i, C, unzoom @ W @ C, W, zoom * scale))
+            self._pending.append((i, C, unzoom @ W @ C, float(linear_scale(W[None])[0])))
+            decided += self._zooms.push(W)  # the crop keeps borders out: a safety net only
+        return self._decided(decided)
+
+    def _decided(self, decided) -> list[PathStep]:
+        """Steps of the earliest pending frames, from the border policy's ``(correction, zoom)`` decisions."""
+        out = []
+        for W, zoom in decided:
+            i, C, S, scale = self._pending.popleft()
+            W, zoom = self._extended(W, zoom)
+            out.append(PathStep(i, C, S, W, zoom * scale))
         return out
 
     def _extended(self, W: np.ndarray, zoom: float) -> tuple[np.ndarray, float]:
@@ -299,7 +332,7 @@ class PathFollower:
         return S, clamp_corrections(W / W[2, 2], self.size, **self._clamp)[0][0]
 
     def _steps(self, ready, weak=None) -> list[PathStep]:
-        out = []
+        decided = []
         for n, (idx, ps) in enumerate(ready):
             i, C = self._waiting.popleft()
             assert i == idx, (i, idx)
@@ -308,9 +341,9 @@ class PathFollower:
             if weak is not None:
                 assert weak[n][0] == idx, (weak[n][0], idx)
                 Ww = self._correction(weak[n][1], C)[1]
-            W, zoom = self._extended(*self._zooms.step(W, Ww))
-            out.append(PathStep(i, C, S, W, zoom))
-        return out
+            self._pending.append((i, C, S, 1.0))
+            decided += self._zooms.push(W, Ww)
+        return self._decided(decided)
 
 
 def plan_clip(motions: Iterable[np.ndarray] | np.ndarray, size: tuple[int, int], cfg: Config) -> PathPlan:

@@ -38,10 +38,23 @@ BORDERS: Registry = Registry("border policy")
 
 
 class ZoomStream:
-    """Frame-by-frame decision of a policy: ``step(correction) -> (correction, zoom)``, in frame order."""
+    """Frame-by-frame decision of a policy, in frame order.
+
+    :meth:`push` takes the next frame's correction (and weak correction) and
+    returns the decisions ``(correction, zoom)`` that became final, of the
+    earliest frames not returned yet; :meth:`flush` returns the rest at the
+    end.  A stream of lag 0 answers every push with that frame's decision
+    (:meth:`step`).
+    """
 
     def step(self, correction: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         return correction, 1.0
+
+    def push(self, correction: np.ndarray, weak: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
+        return [self.step(correction, weak)]
+
+    def flush(self) -> list[tuple[np.ndarray, float]]:
+        return []
 
 
 @dataclass(frozen=True)
@@ -81,8 +94,13 @@ class BorderPolicy:
         W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
         return W, np.ones(len(W))
 
-    def stream(self) -> ZoomStream:
-        """A :class:`ZoomStream` deciding each correction's zoom as it comes."""
+    def stream(self, lookahead: int | None = None) -> ZoomStream:
+        """A :class:`ZoomStream` deciding each correction's zoom as it comes.
+
+        ``lookahead``: future corrections the stream may wait for.  With at
+        least ``lag`` of them the stream gives exactly :meth:`plan`'s result;
+        with fewer (or None) it decides with what it has.
+        """
         return ZoomStream()
 
     def apply(self, corrections: np.ndarray, zooms) -> np.ndarray:
@@ -137,14 +155,19 @@ def share_that_fits(strong: np.ndarray, weak: np.ndarray, zoom, size, *, steps: 
     the shake but needs little zoom.  The share is found by bisection, to
     within 2**-steps; 0 where even the weak path shows a border at ``zoom``.
     """
+    from .trajectory import from_params, to_params
+
     Ws = np.asarray(strong, dtype=np.float64).reshape(-1, 3, 3)
     Ww = np.asarray(weak, dtype=np.float64).reshape(-1, 3, 3)
     z = np.broadcast_to(np.asarray(zoom, dtype=np.float64), (len(Ws),))
     full = required_zoom(Ws, size) <= z
     lo, hi = np.zeros(len(Ws)), np.ones(len(Ws))
+    if np.all(full):
+        return np.ones(len(Ws))
+    Ps, Pw = to_params(Ws, size), to_params(Ww, size)
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        ok = required_zoom(_blend(Ws, Ww, mid, size), size) <= z
+        ok = required_zoom(from_params(mid[:, None] * Ps + (1.0 - mid[:, None]) * Pw, size), size) <= z
         lo = np.where(ok, mid, lo)
         hi = np.where(ok, hi, mid)
     return np.where(full, 1.0, lo)
@@ -239,21 +262,32 @@ class CropBorder(BorderPolicy):
             return W, np.zeros(0)
         Ww = W if weak is None else np.asarray(weak, dtype=np.float64).reshape(-1, 3, 3)
         zoom = self._zoom_plan(W, Ww)
-        share = _smooth_bound(share_that_fits(W, Ww, zoom, self.size), self.share_radius, below=True)
+        share = self._bound(self._fits(W, Ww, zoom))
         out = _blend(W, Ww, share, self.size)
-        if np.any(required_zoom(Ww, self.size) > zoom + 1e-9):
-            # even the weak path needs more than max_zoom somewhere: ease it towards no correction there
-            none = np.broadcast_to(np.eye(3), out.shape)
-            kept = _smooth_bound(share_that_fits(out, none, zoom, self.size), self.share_radius, below=True)
-            out = _blend(out, none, kept, self.size)
-        return self.apply(out, zoom), zoom
+        # where even the weak path needs more than max_zoom: ease the correction towards none
+        kept = self._bound(self._fits(out, None, zoom))
+        return self._final(out, kept, zoom), zoom
+
+    # the steps of ``plan``, shared with the stream that reproduces it
+    def _fits(self, strong: np.ndarray, weak: np.ndarray | None, zoom) -> np.ndarray:
+        """Per frame: the largest share of ``strong`` (the rest ``weak``, or no correction) that ``zoom`` covers."""
+        if weak is None:
+            weak = np.broadcast_to(np.eye(3), strong.shape)
+        return share_that_fits(strong, weak, zoom, self.size)
+
+    def _bound(self, shares: np.ndarray) -> np.ndarray:
+        """Shares made smooth over ``share_radius`` frames, never above the per-frame ones."""
+        return _smooth_bound(shares, self.share_radius, below=True)
+
+    def _final(self, out: np.ndarray, kept: np.ndarray, zoom) -> np.ndarray:
+        return self.apply(_blend(out, np.broadcast_to(np.eye(3), out.shape), kept, self.size), zoom)
 
     @property
     def share_radius(self) -> int:
         """Frames over which the share of the smoothed path changes: half the radius."""
         return max(1, self.radius // 2)
 
-    def stream(self) -> ZoomStream:
+    def stream(self, lookahead: int | None = None) -> ZoomStream:
         return _FitStream(self, hold=True)
 
 
@@ -269,12 +303,124 @@ class AdaptiveBorder(CropBorder):
 
     name: ClassVar[str] = "adaptive"
 
-    def _zoom_plan(self, strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
-        need = np.clip(required_zoom(weak, self.size), 1.0, self.max_zoom)
+    @property
+    def lag(self) -> int:  # type: ignore[override]
+        """Future corrections a frame's decision depends on: ``2 radius`` for
+        the zoom, ``2 share_radius`` for the share, ``2 share_radius`` for the
+        easing towards no correction."""
+        return 2 * max(1, self.radius) + 4 * self.share_radius
+
+    def _need(self, weak: np.ndarray) -> np.ndarray:
+        return np.clip(required_zoom(weak, self.size), 1.0, self.max_zoom)
+
+    def _zoom_from_need(self, need: np.ndarray) -> np.ndarray:
         return np.minimum(_smooth_bound(need, max(1, self.radius), below=False), self.max_zoom)
 
-    def stream(self) -> ZoomStream:
+    def _zoom_plan(self, strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
+        return self._zoom_from_need(self._need(weak))
+
+    def stream(self, lookahead: int | None = None) -> ZoomStream:
+        if lookahead is not None and lookahead >= self.lag:
+            return _PlanStream(self, batch=min(lookahead - self.lag, PLAN_BATCH))
         return _FitStream(self, hold=False)
+
+
+#: Frames a plan stream may gather before it works them out together (when its lookahead allows).
+PLAN_BATCH = 16
+
+
+class _PlanStream(ZoomStream):
+    """:class:`AdaptiveBorder`'s plan computed as the corrections arrive: the same result, ``lag`` frames late.
+
+    Each step of the plan is a per-frame function or a smooth bound over
+    ``+- 2 r`` frames, so its value at a frame is final once ``2 r`` later
+    inputs exist; each is computed once per frame, on a window wide enough
+    that the window's own ends do not reach the frames it finalises.  With
+    ``batch > 1`` the work waits until that many frames can be decided at
+    once (each frame then at most ``lag + batch - 1`` frames late).
+    """
+
+    def __init__(self, policy: AdaptiveBorder, batch: int = 1):
+        self._p = policy
+        self._batch = max(1, int(batch))
+        self._reach_zoom = 2 * max(1, policy.radius)
+        self._reach_share = 2 * policy.share_radius
+        self._base = 0  # absolute index of the first entry kept in the series
+        self._s: dict[str, list] = {k: [] for k in ("W", "Ww", "need", "zoom", "fits", "out", "fits_out")}
+        self._n = 0       # corrections received
+        self._zd = 0      # zoom (and fits) final for frames < _zd
+        self._sd = 0      # share (and out, fits_out) final for frames < _sd
+        self._done = 0    # frames returned
+
+    def _get(self, key: str, a: int, b: int) -> np.ndarray:
+        return np.asarray(self._s[key][a - self._base:b - self._base])
+
+    @staticmethod
+    def _window(lo: int, hi: int, reach: int, avail: int, final: bool) -> tuple[int, int]:
+        return max(0, lo - reach), (avail if final else min(avail, hi + reach))
+
+    def push(self, correction: np.ndarray, weak: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
+        W = np.asarray(correction, dtype=np.float64).reshape(3, 3)
+        Ww = W if weak is None else np.asarray(weak, dtype=np.float64).reshape(3, 3)
+        self._s["W"].append(W)
+        self._s["Ww"].append(Ww)
+        self._n += 1
+        if self._n - self._p.lag - self._done < self._batch:
+            return []
+        return self._advance(final=False)
+
+    def flush(self) -> list[tuple[np.ndarray, float]]:
+        return self._advance(final=True)
+
+    def _advance(self, final: bool) -> list[tuple[np.ndarray, float]]:
+        p, s = self._p, self._s
+        nd = self._base + len(s["need"])
+        if nd < self._n:
+            s["need"].extend(p._need(self._get("Ww", nd, self._n)))
+        # zoom: a smooth bound over +- radius of the need; then the share of the strong path that fits
+        hi = self._n if final else self._n - self._reach_zoom
+        if hi > self._zd:
+            lo = self._zd
+            a, b = self._window(lo, hi, self._reach_zoom, self._n, final)
+            zoom = p._zoom_from_need(self._get("need", a, b))[lo - a:hi - a]
+            s["zoom"].extend(zoom)
+            s["fits"].extend(p._fits(self._get("W", lo, hi), self._get("Ww", lo, hi), zoom))
+            self._zd = hi
+        # share: a smooth bound of the fits; then how much of the blended correction that zoom covers
+        hi = self._zd if final else self._zd - self._reach_share
+        if hi > self._sd:
+            lo = self._sd
+            a, b = self._window(lo, hi, self._reach_share, self._zd, final)
+            share = p._bound(self._get("fits", a, b))[lo - a:hi - a]
+            out = _blend(self._get("W", lo, hi), self._get("Ww", lo, hi), share, p.size)
+            s["out"].extend(out)
+            s["fits_out"].extend(p._fits(out, None, self._get("zoom", lo, hi)))
+            self._sd = hi
+        # kept share of the correction: a smooth bound of those; then the final corrections
+        hi = self._sd if final else self._sd - self._reach_share
+        ready: list[tuple[np.ndarray, float]] = []
+        if hi > self._done:
+            lo = self._done
+            a, b = self._window(lo, hi, self._reach_share, self._sd, final)
+            kept = p._bound(self._get("fits_out", a, b))[lo - a:hi - a]
+            zoom = self._get("zoom", lo, hi)
+            ready = list(zip(p._final(self._get("out", lo, hi), kept, zoom), (float(z) for z in zoom)))
+            self._done = hi
+        self._trim()
+        return ready
+
+    def _trim(self) -> None:
+        """Forget what no future window reaches (memory stays bounded by the lag)."""
+        keep_from = self._done - self._reach_share
+        for key, first in (("W", self._sd), ("Ww", self._sd), ("need", self._zd - self._reach_zoom),
+                           ("zoom", self._done), ("fits", self._sd - self._reach_share),
+                           ("out", self._done), ("fits_out", keep_from)):
+            keep_from = min(keep_from, first)
+        drop = keep_from - self._base
+        if drop >= 256:
+            for v in self._s.values():
+                del v[:drop]
+            self._base += drop
 
 
 @BORDERS.register("fill")
