@@ -77,8 +77,10 @@ def test_rerender_with_other_smoother_changes_output_without_reanalysis(shaky_cl
 
 @pytest.mark.parametrize("smoother", ["gaussian", "kalman", "average", "median", "kalman-median", "l1"])
 def test_each_smoother_lowers_residual_jitter(shaky_clip_lossless, tmp_path, smoother):
+    """The smoother's own effect, so with the uncovered area left black (no zoom that varies with
+    the path; the border policies are pinned down by their own tests)."""
     out = tmp_path / "o.mkv"
-    stabilize(shaky_clip_lossless["shaky"], out, codec="ffv1", smoother=smoother)
+    stabilize(shaky_clip_lossless["shaky"], out, codec="ffv1", smoother=smoother, border="black")
     before = residual_jitter_files(shaky_clip_lossless["shaky"], shaky_clip_lossless["ideal"]).rms_px
     after = residual_jitter_files(out, shaky_clip_lossless["ideal"]).rms_px
     assert after < 0.5 * before, (smoother, before, after)

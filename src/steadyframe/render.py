@@ -4,8 +4,8 @@ A :class:`BorderPolicy` decides how the part of the output that a correction
 uncovers is dealt with: filled with a constant (``black``), by replicating or
 mirroring the edge (``replicate``, ``reflect``), or hidden by zooming in
 (``crop``: one zoom for the whole clip, the least that the path needs, the path
-eased back where even that would show a border; ``adaptive``: the same with a
-zoom that follows what each stretch of the path needs).  Every policy is registered in
+eased back where even that would show a border; ``adaptive``, the default: a
+smooth zoom that follows what each stretch of the path needs).  Every policy is registered in
 :data:`BORDERS` under its name and offers two ways to run:
 
 * :meth:`BorderPolicy.plan` -- final corrections and zooms for a whole clip;
@@ -298,7 +298,12 @@ class AdaptiveBorder(CropBorder):
 
     The zoom is a smooth curve (running maximum over ``+- radius`` frames,
     Gaussian-smoothed: it never breathes faster than the path) above what the
-    weak path needs, at most ``max_zoom``.
+    smoothed path needs, at most ``max_zoom``; the smoothed path gives way to
+    the weak one, then to no correction, only where that cap binds.  Each
+    frame's decision depends on the next :attr:`lag` corrections only, so a
+    stream given that lookahead reproduces :meth:`plan` exactly; with less
+    (live) the zoom rises at once to what the weak path needs and eases back
+    over about ``radius`` frames.
     """
 
     name: ClassVar[str] = "adaptive"
@@ -310,14 +315,14 @@ class AdaptiveBorder(CropBorder):
         easing towards no correction."""
         return 2 * max(1, self.radius) + 4 * self.share_radius
 
-    def _need(self, weak: np.ndarray) -> np.ndarray:
-        return np.clip(required_zoom(weak, self.size), 1.0, self.max_zoom)
+    def _need(self, corrections: np.ndarray) -> np.ndarray:
+        return np.clip(required_zoom(corrections, self.size), 1.0, self.max_zoom)
 
     def _zoom_from_need(self, need: np.ndarray) -> np.ndarray:
         return np.minimum(_smooth_bound(need, max(1, self.radius), below=False), self.max_zoom)
 
     def _zoom_plan(self, strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
-        return self._zoom_from_need(self._need(weak))
+        return self._zoom_from_need(self._need(strong))
 
     def stream(self, lookahead: int | None = None) -> ZoomStream:
         if lookahead is not None and lookahead >= self.lag:
@@ -376,7 +381,7 @@ class _PlanStream(ZoomStream):
         p, s = self._p, self._s
         nd = self._base + len(s["need"])
         if nd < self._n:
-            s["need"].extend(p._need(self._get("Ww", nd, self._n)))
+            s["need"].extend(p._need(self._get("W", nd, self._n)))
         # zoom: a smooth bound over +- radius of the need; then the share of the strong path that fits
         hi = self._n if final else self._n - self._reach_zoom
         if hi > self._zd:
