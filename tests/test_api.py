@@ -154,7 +154,7 @@ class _Cancelled(Exception):
 
 
 @pytest.mark.parametrize("stage,options", [("analyze", {"border": "crop"}), ("render", {"border": "crop"}),
-                                           ("stabilize", {}), ("stabilize", {"lookahead": 10})])
+                                           ("stabilize", {"border": "black"}), ("stabilize", {"lookahead": 10})])
 def test_an_exception_from_progress_stops_the_run_and_its_reading_thread(shaky_clip, tmp_path, stage, options):
     """A progress callback may cancel a run by raising: the exception comes
     out of stabilize(), no output appears, and the decoding thread is gone
@@ -172,18 +172,28 @@ def test_an_exception_from_progress_stops_the_run_and_its_reading_thread(shaky_c
     assert not [t for t in threading.enumerate() if t.name == "sf-prefetch" and t.is_alive()]
 
 
-def test_default_run_decodes_once_unless_the_frames_held_would_be_too_many(shaky_clip_lossless, tmp_path,
-                                                                           monkeypatch):
-    """The default decodes a file once; when the frames it would hold exceed the memory budget it
-    decodes twice instead, with the same corrections."""
-    import steadyframe.api as api
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no named pipes")
+def test_default_from_a_pipe_is_one_pass_with_the_file_runs_corrections(shaky_clip_lossless, tmp_path):
+    """The default policy looks a bounded number of frames ahead: a stream read once (a named pipe)
+    gets, in one pass, the corrections that two passes over the file give."""
+    import os
+    import threading
 
-    one = stabilize(shaky_clip_lossless["shaky"], tmp_path / "a.mkv")
-    monkeypatch.setattr(api, "ONE_PASS_BUFFER_BYTES", 1)
-    two = stabilize(shaky_clip_lossless["shaky"], tmp_path / "b.mkv")
+    src = shaky_clip_lossless["shaky"]
+    two = stabilize(src, tmp_path / "a.mkv")
+    fifo = tmp_path / "in.pipe"
+    os.mkfifo(fifo)
+    def feed():
+        with open(fifo, "wb") as f, open(src, "rb") as g:
+            f.write(g.read())
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    one = stabilize(fifo, tmp_path / "b.mkv")
+    feeder.join(10)
     assert (one.summary["passes"], two.summary["passes"]) == (1, 2)
     w, h = shaky_clip_lossless["clip"].size
     corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float).T
     pa, pb = one.plan.correction @ corners, two.plan.correction @ corners
     assert np.abs(pa[:, :2] / pa[:, 2:] - pb[:, :2] / pb[:, 2:]).max() < 0.01
-    assert one.summary["frames_out"] == two.summary["frames_out"] == probe(shaky_clip_lossless["shaky"]).frame_count
+    assert one.summary["frames_out"] == two.summary["frames_out"] == probe(src).frame_count

@@ -27,10 +27,6 @@ from .types import FrameReport, InputError, OptionError
 __all__ = ["stabilize", "RunResult", "Stabilizer"]
 
 
-#: Decoded frames a one-pass run of a file may hold while it waits for the path ahead (bytes, as I420).
-ONE_PASS_BUFFER_BYTES = 768 << 20
-
-
 def _no_progress(stage: str, done: int, total: int | None) -> None:
     return None
 
@@ -123,8 +119,10 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     meters = _meters() if measure else None
     with open_source(src) as source:
         if lookahead is not None and cfg.smooth.lookahead is None and source.rereadable \
-                and lookahead * source.width * source.height * 3 // 2 > ONE_PASS_BUFFER_BYTES:
-            lookahead = None  # too many large frames to hold: decode twice instead (the same result)
+                and make_border(cfg.render.border, (2, 2), radius=max(1, cfg.smooth.radius)).lag:
+            # a file under a policy that looks ahead: two passes give the same result without holding
+            # that many decoded frames, and start writing at once (faster on short clips, measured)
+            lookahead = None
         if lookahead is None and not source.rereadable:
             if from_transforms is not None:
                 raise OptionError(f"{src} can be read only once: --from-transforms needs a file to read again")
