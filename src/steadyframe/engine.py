@@ -134,16 +134,25 @@ def one_pass_lookahead(cfg: Config) -> int | None:
         return int(cfg.smooth.lookahead)
     border = make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius))
     smoother = make_smoother(cfg.smooth)
-    weak = None
-    if getattr(border, "uses_weak_path", False) and not getattr(smoother, "plans_corrections", False):
-        from .config import SmoothConfig
-
-        weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
-    lag = _path_lag(smoother, weak)
+    lag = _path_lag(smoother, weak_smoother(cfg, smoother, border))
     if lag is None or border.needs_whole_path:
         return None
     # (a policy that looks ahead gets room to work out a few frames at a time)
     return int(lag + border.lag + PLAN_BATCH) if border.lag else int(lag)
+
+
+def weak_smoother(cfg: Config, smoother, border: BorderPolicy):
+    """The lightly smoothed path's smoother for a policy that fits the path into its crop, or None.
+
+    None also for a smoother that plans its own corrections (``l1``) or holds
+    the camera still (easing would let a locked camera drift).
+    """
+    if not getattr(border, "uses_weak_path", False) or getattr(smoother, "plans_corrections", False) \
+            or getattr(smoother, "holds_still", False):
+        return None
+    from .config import SmoothConfig
+
+    return make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
 
 
 def _path_lag(smoother, weak) -> int | None:
@@ -198,13 +207,7 @@ class PathFollower:
                                                 radius=max(1, cfg.smooth.radius))
         self._plans = bool(getattr(self.smoother, "plans_corrections", False))
         # a border policy that fits the path into its crop gets a lightly smoothed path beside it
-        # (not for a smoother that holds the camera still: easing would let a locked camera drift)
-        self._weak = None
-        if getattr(self.border, "uses_weak_path", False) and not self._plans \
-                and not getattr(self.smoother, "holds_still", False):
-            from .config import SmoothConfig
-
-            self._weak = make_smoother(SmoothConfig(method="gaussian", radius=weak_radius(cfg.smooth.radius)))
+        self._weak = weak_smoother(cfg, self.smoother, self.border)
         # a lookahead that covers the path's window and the border policy's gives the offline result:
         # the paths are then followed with just their own window, the policy gets the rest
         path_lookahead, border_lookahead = lookahead, None
