@@ -16,7 +16,8 @@ import numpy as np
 from ._threads import prefetch
 from .analysis import MotionAnalyzer
 from .config import Config, build_config
-from .engine import PathPlan, PathStep, Stabilizer, check_config, one_pass_lookahead, plan_clip, stream_lookahead
+from .engine import (PathPlan, PathStep, Stabilizer, check_config, file_lookahead, one_pass_lookahead, plan_clip,
+                     stream_lookahead)
 from .io import VideoSink, atomic_path, check_outputs, open_source
 from .render import Renderer, make_border
 from .sinks import ThreadedVideo
@@ -118,11 +119,8 @@ def stabilize(src: str | os.PathLike, dst: str | os.PathLike, *, preset: str = "
     lookahead = None if from_transforms is not None else one_pass_lookahead(cfg)
     meters = _meters() if measure else None
     with open_source(src) as source:
-        if lookahead is not None and cfg.smooth.lookahead is None and source.rereadable \
-                and make_border(cfg.render.border, (2, 2), radius=max(1, cfg.smooth.radius)).lag:
-            # a file under a policy that looks ahead: two passes give the same result without holding
-            # that many decoded frames, and start writing at once (faster on short clips, measured)
-            lookahead = None
+        if lookahead is not None and source.rereadable:
+            lookahead = file_lookahead(cfg)
         if lookahead is None and not source.rereadable:
             if from_transforms is not None:
                 raise OptionError(f"{src} can be read only once: --from-transforms needs a file to read again")

@@ -38,7 +38,7 @@ from .types import FrameReport, OptionError, SteadyframeError
 from .warp import linear_scale, zoom_matrix
 
 __all__ = ["PathPlan", "PathStep", "PathFollower", "plan_clip", "Stabilizer", "StabilizedFrame",
-           "stream_lookahead", "one_pass_lookahead", "auto_crop", "check_config"]
+           "stream_lookahead", "one_pass_lookahead", "file_lookahead", "auto_crop", "check_config"]
 
 
 @dataclass
@@ -124,21 +124,38 @@ def stream_lookahead(cfg: Config) -> int:
 def one_pass_lookahead(cfg: Config) -> int | None:
     """Lookahead of a single-decode run that gives the whole-clip result, or None.
 
-    A window smoother needs only ``lag`` future frames and a border policy of
-    lag 0 none, so a file is decoded once with that many frames buffered; an
+    A window smoother needs only ``lag`` future frames, and a border policy
+    its own ``lag`` more (none for ``black``, ``replicate``, ``reflect``); an
     explicit ``lookahead`` is a bounded run by request.  A recursive or global
     smoother (``kalman``, ``l1``) or a clip-wide zoom needs the whole path:
     None (analyze, plan, then decode again to render).
     """
     if cfg.smooth.lookahead is not None:
         return int(cfg.smooth.lookahead)
-    border = make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius))
+    border = _border_of(cfg)
     smoother = make_smoother(cfg.smooth)
     lag = _path_lag(smoother, weak_smoother(cfg, smoother, border))
     if lag is None or border.needs_whole_path:
         return None
     # (a policy that looks ahead gets room to work out a few frames at a time)
     return int(lag + border.lag + PLAN_BATCH) if border.lag else int(lag)
+
+
+def file_lookahead(cfg: Config) -> int | None:
+    """Lookahead of a run over a file (one that can be read again), or None for two passes.
+
+    One pass only where the border policy decides each frame as it comes: a
+    policy that looks ahead gives the same result in two passes without
+    holding that many decoded frames (and, measured, faster on short clips).
+    """
+    la = one_pass_lookahead(cfg)
+    if la is not None and cfg.smooth.lookahead is None and _border_of(cfg).lag:
+        return None
+    return la
+
+
+def _border_of(cfg: Config) -> BorderPolicy:
+    return make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius))
 
 
 def weak_smoother(cfg: Config, smoother, border: BorderPolicy):
