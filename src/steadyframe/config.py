@@ -9,6 +9,7 @@ a :class:`Config`, starting from a preset.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -533,6 +534,46 @@ def flat_options() -> list[str]:
     return sorted(_FLAT)
 
 
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _kinds(section_cls, name: str) -> set[str]:
+    """The plain kinds (``bool``, ``int``, ``float``, ``None``, ...) a settings field is annotated with."""
+    ann = {f.name: f.type for f in fields(section_cls)}[name]
+    text = ann if isinstance(ann, str) else getattr(ann, "__name__", str(ann))
+    return {t.strip() for t in text.split("|")}
+
+
+def _coerce(key: str, value: Any, kinds: set[str]) -> Any:
+    """``value`` as the kind of value option ``key`` holds (its field's ``kinds``); OptionError if it is not one.
+
+    Text is read as a number or a yes/no where the option holds one, so values
+    from files and environment variables work as typed ones do.
+    """
+    if value is None or not kinds & {"bool", "int", "float"} or (isinstance(value, str) and "str" in kinds):
+        return value
+    if "bool" in kinds:
+        if isinstance(value, str) and value.strip().lower() in _TRUE + _FALSE:
+            return value.strip().lower() in _TRUE
+        if isinstance(value, (bool, int)) and value in (0, 1):
+            return bool(value)
+        raise OptionError(f"option {key!r} must be true or false, got {value!r}")
+    what = "a number" if "float" in kinds else "a whole number"
+    number = value
+    if isinstance(value, str):
+        try:
+            number = float(value.strip())
+        except ValueError:
+            raise OptionError(f"option {key!r} must be {what}, got {value!r}") from None
+    if isinstance(number, bool) or not isinstance(number, (int, float)):
+        raise OptionError(f"option {key!r} must be {what}, got {value!r}")
+    if "float" in kinds:
+        return float(number) if isinstance(value, str) else number
+    if not math.isfinite(number) or number != int(number):
+        raise OptionError(f"option {key!r} must be {what}, got {value!r}")
+    return int(number)
+
+
 def with_options(cfg: Config, **options: Any) -> Config:
     """``cfg`` with flat ``options`` (see :func:`flat_options`) applied; None values are ignored.
 
@@ -545,7 +586,7 @@ def with_options(cfg: Config, **options: Any) -> Config:
         if key not in _FLAT:
             raise OptionError(f"unknown option {key!r}; known options: {', '.join(flat_options())}")
         section, name = _FLAT[key]
-        changes.setdefault(section, {})[name] = value
+        changes.setdefault(section, {})[name] = _coerce(key, value, _kinds(type(getattr(cfg, section)), name))
     try:
         parts = {s: replace(getattr(cfg, s), **c) for s, c in changes.items()}
     except TypeError as exc:  # wrong type for a field
