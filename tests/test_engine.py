@@ -213,6 +213,46 @@ def test_adaptive_stream_with_its_lag_gives_the_whole_clip_plan(n, max_zoom, sla
         assert want_zoom.max() - want_zoom.min() > 0.01  # the zoom did follow the path: not vacuous
 
 
+def test_adaptive_stream_shorter_than_its_lag_plans_with_the_radius_that_fits():
+    """A lookahead below the policy's lag gets the whole-clip plan of the largest radius whose lag
+    fits it, decided within that lookahead; too short even for radius 1, the per-frame rule."""
+    from steadyframe.render import make_border
+
+    strong, weak = _paths(300)
+    policy = make_border("adaptive", SIZE, radius=10)
+    assert policy.lag == 40
+    fitting = make_border("adaptive", SIZE, radius=6)  # lag 24; radius 7 would need 26
+    assert fitting.lag == 24
+    want, want_zoom = fitting.plan(strong, weak)
+    stream = policy.stream(25)
+    got = []
+    for k, (s, w) in enumerate(zip(strong, weak)):
+        got += stream.push(s, w)
+        assert len(got) >= k + 1 - 25
+    got += stream.flush()
+    np.testing.assert_allclose(np.stack([g[0] for g in got]), want, atol=1e-9)
+    np.testing.assert_allclose([g[1] for g in got], want_zoom, atol=1e-12)
+    assert want_zoom.max() - want_zoom.min() > 0.01  # not vacuous: the zoom moved
+    assert type(policy.stream(5)).__name__ == "_FitStream"  # radius 1 needs 6 frames
+
+
+def test_a_lookahead_short_of_the_policy_lag_still_gives_a_planned_smooth_zoom():
+    """Offline-exact paths (the lookahead covers their window) and the rest for the border policy:
+    its zoom ramps over several frames where the per-frame rule jumps at once, and no border shows."""
+    from steadyframe.render import make_border
+
+    cfg = build_config(radius=10)  # path lag 10, adaptive lag 40
+    motions = _shaky_motions(300)
+    W, zoom = _follow(cfg, motions, 35, zoom=True)
+    strong, weak = _paths(300)
+    want, want_zoom = make_border("adaptive", SIZE, radius=6).plan(strong, weak)  # lag 24 <= 35 - 10
+    assert _corner_error(W, want) < 0.01
+    np.testing.assert_allclose(zoom, want_zoom, atol=1e-6)
+    assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6)
+    rise = zoom.max() - zoom.min()
+    assert rise > 0.01 and np.abs(np.diff(zoom)).max() < 0.25 * rise
+
+
 def test_adaptive_stream_memory_stays_bounded():
     from steadyframe.render import make_border
 

@@ -225,12 +225,12 @@ class PathFollower:
         self._plans = bool(getattr(self.smoother, "plans_corrections", False))
         # a border policy that fits the path into its crop gets a lightly smoothed path beside it
         self._weak = weak_smoother(cfg, self.smoother, self.border)
-        # a lookahead that covers the path's window and the border policy's gives the offline result:
-        # the paths are then followed with just their own window, the policy gets the rest
+        # a lookahead that covers the paths' window follows them exactly with just that window; the
+        # border policy plans with the rest (the offline result once that covers its own lag)
         path_lookahead, border_lookahead = lookahead, None
         path_lag = _path_lag(self.smoother, self._weak)
         if lookahead is not None and not self._plans and path_lag is not None and self.border.lag \
-                and lookahead >= path_lag + self.border.lag:
+                and lookahead >= path_lag:
             path_lookahead, border_lookahead = path_lag, lookahead - path_lag
         if self._plans:  # a path planned under the crop constraint (l1): motions in, corrections out
             from .smoothing.l1_crop import DOF

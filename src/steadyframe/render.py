@@ -23,7 +23,7 @@ the frame carries them and the sink takes them, else as BGR.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -325,9 +325,20 @@ class AdaptiveBorder(CropBorder):
         return self._zoom_from_need(self._need(strong))
 
     def stream(self, lookahead: int | None = None) -> ZoomStream:
-        if lookahead is not None and lookahead >= self.lag:
-            return _PlanStream(self, batch=min(lookahead - self.lag, PLAN_BATCH))
-        return _FitStream(self, hold=False)
+        """The plan as corrections arrive, ``lookahead`` frames late at most.
+
+        A lookahead shorter than :attr:`lag` gets the plan of the same policy
+        with the radius that fits it (its zoom rises and eases back over fewer
+        frames); one too short even for that, the per-frame rule.
+        """
+        if lookahead is None:
+            return _FitStream(self, hold=False)
+        policy = self
+        while policy.lag > lookahead and policy.radius > 1:
+            policy = replace(policy, radius=policy.radius - 1)
+        if policy.lag > lookahead:
+            return _FitStream(self, hold=False)
+        return _PlanStream(policy, batch=min(lookahead - policy.lag, PLAN_BATCH))
 
 
 #: Frames a plan stream may gather before it works them out together (when its lookahead allows).
