@@ -6,7 +6,8 @@
 
 Install the peers first: ``bash benchmarks/setup_peers.sh``.
 
-Clips: 640x360, 300 frames at 30 fps, scene ``astronaut``, camera path
+Clips: 640x360, 300 frames at 30 fps, scene ``astronaut`` (``--photo``; ``--blur``
+adds motion blur along the shake), camera path
 ``static`` (``--path``), shake vibration / impacts / handheld at medium and
 high intensity, fixed seeds; input h264 (libx264 crf 18, preset medium, as
 ``steadyframe.bench.write_clip`` writes it), ideal clip lossless.
@@ -110,6 +111,10 @@ def main(argv=None) -> int:
     ap.add_argument("--clips", default=None,
                     help="comma list of jitter-intensity, e.g. vibration-high,handheld-medium "
                          "(default: vibration, impacts, handheld x medium, high)")
+    ap.add_argument("--photo", default="astronaut",
+                    help="photograph the clips are cut from (default astronaut; brick repeats its texture)")
+    ap.add_argument("--blur", type=float, default=0.0,
+                    help="motion blur along the shake, in exposures of a frame (default 0; 0.5 = half a frame)")
     ap.add_argument("--seed", type=int, default=100, help="seed of the first clip; clip k uses seed+k (default 100)")
     ap.add_argument("--repeat", type=int, default=2, help="timing repeats (default 2)")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=OPT=VAL[,OPT=VAL]",
@@ -159,7 +164,8 @@ def main(argv=None) -> int:
 
     clips = []
     for k, (jit, inten) in enumerate(pairs):
-        spec = SynthSpec(size=(w, h), n_frames=a.frames, path=a.path, jitter=jit, intensity=inten, seed=a.seed + k)
+        spec = SynthSpec(photo=a.photo, size=(w, h), n_frames=a.frames, path=a.path, jitter=jit, intensity=inten,
+                         blur=a.blur, seed=a.seed + k)
         p = C.synth_clip(spec, log=log)
         clips.append({"name": f"{jit} {inten}", "seed": spec.seed, "src": str(p["shaky"]), "ideal": str(p["ideal"])})
 
@@ -228,7 +234,7 @@ def main(argv=None) -> int:
         return C.median(vals)
 
     out = [f"## steadyframe vs peers: {len(clips)} synthetic clips, {w}x{h}, {a.frames} frames, path {a.path}, "
-           f"h264 in\n", C.environment(),
+           f"photo {a.photo}, motion blur {a.blur:g}, h264 in\n", C.environment(),
            f"Load average at start of timing: {load_start}; after timing: {load_mid}; at end: {C.loadavg()}. "
            f"{a.repeat} repeat(s); fps are medians. h264 output at crf {crf}, preset {preset} for steadyframe, "
            f"vid.stab and the transcode; python vidstab writes MJPG .avi (OpenCV VideoWriter, no h264).\n"]
