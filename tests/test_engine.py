@@ -220,8 +220,8 @@ def test_adaptive_stream_shorter_than_its_lag_plans_with_the_radius_that_fits():
 
     strong, weak = _paths(300)
     policy = make_border("adaptive", SIZE, radius=10)
-    assert policy.lag == 40
-    fitting = make_border("adaptive", SIZE, radius=6)  # lag 24; radius 7 would need 26
+    assert policy.lag == 60
+    fitting = make_border("adaptive", SIZE, radius=4)  # lag 24; radius 5 would need 28
     assert fitting.lag == 24
     want, want_zoom = fitting.plan(strong, weak)
     stream = policy.stream(25)
@@ -233,7 +233,7 @@ def test_adaptive_stream_shorter_than_its_lag_plans_with_the_radius_that_fits():
     np.testing.assert_allclose(np.stack([g[0] for g in got]), want, atol=1e-9)
     np.testing.assert_allclose([g[1] for g in got], want_zoom, atol=1e-12)
     assert want_zoom.max() - want_zoom.min() > 0.01  # not vacuous: the zoom moved
-    assert type(policy.stream(5)).__name__ == "_FitStream"  # radius 1 needs 6 frames
+    assert type(policy.stream(7)).__name__ == "_FitStream"  # radius 1 needs 8 frames
 
 
 def test_a_lookahead_short_of_the_policy_lag_still_gives_a_planned_smooth_zoom():
@@ -241,11 +241,11 @@ def test_a_lookahead_short_of_the_policy_lag_still_gives_a_planned_smooth_zoom()
     its zoom ramps over several frames where the per-frame rule jumps at once, and no border shows."""
     from steadyframe.render import make_border
 
-    cfg = build_config(radius=10)  # path lag 10, adaptive lag 40
+    cfg = build_config(radius=10)  # path lag 10, adaptive lag 60
     motions = _shaky_motions(300)
     W, zoom = _follow(cfg, motions, 35, zoom=True)
     strong, weak = _paths(300)
-    want, want_zoom = make_border("adaptive", SIZE, radius=6).plan(strong, weak)  # lag 24 <= 35 - 10
+    want, want_zoom = make_border("adaptive", SIZE, radius=4).plan(strong, weak)  # lag 24 <= 35 - 10
     assert _corner_error(W, want) < 0.01
     np.testing.assert_allclose(zoom, want_zoom, atol=1e-6)
     assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6)
@@ -271,7 +271,7 @@ def test_default_file_run_is_one_pass_with_the_whole_clip_result():
     with the plan the whole clip would give (up to the rounding of the share search)."""
     cfg = build_config()
     la = one_pass_lookahead(cfg)
-    assert la is not None and la == 30 + 2 * 30 + 4 * 15 + 16
+    assert la is not None and la == 30 + 4 * 30 + 4 * 15 + 16
     cfg = build_config(radius=10)
     motions = _shaky_motions(300)
     whole, zw = _follow(cfg, motions, None, zoom=True)

@@ -196,16 +196,16 @@ class _FitStream(ZoomStream):
     """Bounded-lookahead form of :class:`CropBorder`/:class:`AdaptiveBorder`.
 
     The zoom rises at once to what the weak path needs (never above
-    ``max_zoom``) and, for ``adaptive``, eases back out over about ``radius``
-    frames; the share of the strong path drops at once when a frame needs it
+    ``max_zoom``) and then holds (``ease`` None) or eases back out over about
+    ``ease`` frames; the share of the strong path drops at once when a frame needs it
     and recovers over about ``radius / 2`` frames, and so does the share of
     the correction kept where even the weak path needs more than ``max_zoom``.
     """
 
-    def __init__(self, policy: "CropBorder", *, hold: bool):
+    def __init__(self, policy: "CropBorder", *, ease: int | None):
         self._size = policy.size
         self._max = policy.max_zoom
-        self._decay = 1.0 if hold else math.exp(-1.0 / max(1, policy.radius))
+        self._decay = 1.0 if ease is None else math.exp(-1.0 / max(1, ease))
         self._rise = 1.0 / policy.share_radius
         self._zoom = 1.0
         self._share = 1.0
@@ -288,7 +288,7 @@ class CropBorder(BorderPolicy):
         return max(1, self.radius // 2)
 
     def stream(self, lookahead: int | None = None) -> ZoomStream:
-        return _FitStream(self, hold=True)
+        return _FitStream(self, ease=None)
 
 
 @BORDERS.register("adaptive")
@@ -296,30 +296,36 @@ class CropBorder(BorderPolicy):
 class AdaptiveBorder(CropBorder):
     """As ``crop``, with a zoom that follows what each stretch of the path needs.
 
-    The zoom is a smooth curve (running maximum over ``+- radius`` frames,
-    Gaussian-smoothed: it never breathes faster than the path) above what the
-    smoothed path needs, at most ``max_zoom``; the smoothed path gives way to
-    the weak one, then to no correction, only where that cap binds.  Each
-    frame's decision depends on the next :attr:`lag` corrections only, so a
-    stream given that lookahead reproduces :meth:`plan` exactly; with less
-    (live) the zoom rises at once to what the weak path needs and eases back
-    over about ``radius`` frames.
+    The zoom is a smooth curve above what the smoothed path needs (running
+    maximum over ``+- zoom_radius`` frames, Gaussian-smoothed), at most
+    ``max_zoom``; the smoothed path gives way to the weak one, then to no
+    correction, only where that cap binds.  The zoom changes over twice the
+    path's radius, an octave below the shake the smoother removes, so that
+    its rise and fall around a jolt do not put back motion the smoother took
+    out.  Each frame's decision depends on the next :attr:`lag` corrections
+    only, so a stream given that lookahead reproduces :meth:`plan` exactly;
+    with less, see :meth:`stream`.
     """
 
     name: ClassVar[str] = "adaptive"
 
     @property
+    def zoom_radius(self) -> int:
+        """Frames over which the zoom rises ahead of a need and eases back after it: twice the radius."""
+        return 2 * max(1, self.radius)
+
+    @property
     def lag(self) -> int:  # type: ignore[override]
-        """Future corrections a frame's decision depends on: ``2 radius`` for
-        the zoom, ``2 share_radius`` for the share, ``2 share_radius`` for the
-        easing towards no correction."""
-        return 2 * max(1, self.radius) + 4 * self.share_radius
+        """Future corrections a frame's decision depends on: ``2 zoom_radius``
+        for the zoom, ``2 share_radius`` for the share, ``2 share_radius`` for
+        the easing towards no correction."""
+        return 2 * self.zoom_radius + 4 * self.share_radius
 
     def _need(self, corrections: np.ndarray) -> np.ndarray:
         return np.clip(required_zoom(corrections, self.size), 1.0, self.max_zoom)
 
     def _zoom_from_need(self, need: np.ndarray) -> np.ndarray:
-        return np.minimum(_smooth_bound(need, max(1, self.radius), below=False), self.max_zoom)
+        return np.minimum(_smooth_bound(need, self.zoom_radius, below=False), self.max_zoom)
 
     def _zoom_plan(self, strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
         return self._zoom_from_need(self._need(strong))
@@ -332,12 +338,12 @@ class AdaptiveBorder(CropBorder):
         frames); one too short even for that, the per-frame rule.
         """
         if lookahead is None:
-            return _FitStream(self, hold=False)
+            return _FitStream(self, ease=self.zoom_radius)
         policy = self
         while policy.lag > lookahead and policy.radius > 1:
             policy = replace(policy, radius=policy.radius - 1)
         if policy.lag > lookahead:
-            return _FitStream(self, hold=False)
+            return _FitStream(self, ease=self.zoom_radius)
         return _PlanStream(policy, batch=min(lookahead - policy.lag, PLAN_BATCH))
 
 
@@ -359,7 +365,7 @@ class _PlanStream(ZoomStream):
     def __init__(self, policy: AdaptiveBorder, batch: int = 1):
         self._p = policy
         self._batch = max(1, int(batch))
-        self._reach_zoom = 2 * max(1, policy.radius)
+        self._reach_zoom = 2 * policy.zoom_radius
         self._reach_share = 2 * policy.share_radius
         self._base = 0  # absolute index of the first entry kept in the series
         self._s: dict[str, list] = {k: [] for k in ("W", "Ww", "need", "zoom", "fits", "out", "fits_out")}
