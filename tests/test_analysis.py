@@ -119,3 +119,41 @@ def test_blank_noisy_wall_never_yields_wild_motion():
             # the wall does not move: whatever the status, the motion is (near) identity
             assert abs(np.linalg.det(rep.motion[:2, :2]) - 1) < 0.01, (i, rep.status, rep.motion)
             assert np.hypot(*rep.motion[:2, 2]) < 1.0, (i, rep.status, rep.motion)
+
+
+def _pan(photo, xs, faint_from=None):
+    """Frames of ``photo`` seen through a window moved to each x in ``xs`` (px); from index
+    ``faint_from`` on, a faint, blurred and noisy version (features give up there)."""
+    rng = np.random.default_rng(3)
+    big = cv2.resize(photo, (W + 200, H + 100))
+    out = []
+    for i, x in enumerate(xs):
+        img = big[50:50 + H, 100 + x:100 + x + W].astype(np.float32)
+        if faint_from is not None and i >= faint_from:
+            g = cv2.GaussianBlur(img, (0, 0), 6.0)
+            img = 128 + (g - g.mean()) * 0.08 + rng.normal(0, 2, img.shape)
+        out.append(np.clip(img, 0, 255).astype(np.uint8))
+    return out
+
+
+def test_a_fallback_keeps_the_camera_motion_where_direct_alignment_explains_no_more():
+    """Panning 4 px a frame onto a faint, featureless stretch: on the frame where the picture
+    changes character, direct alignment can only guess; the motion the camera was making is kept."""
+    an = MotionAnalyzer(build_config(), W, H)
+    reps = [an.analyze(f, i) for i, f in enumerate(_pan(load_photo("astronaut"), [4 * i for i in range(8)], 6))]
+    assert all(r.status == FitStatus.OK for r in reps[1:6])
+    r = reps[6]
+    assert r.fell_back and r.status == FitStatus.PREDICTED, (r.status, r.reason)
+    assert "no better than the predicted motion" in r.reason
+    np.testing.assert_allclose(r.motion[:2, 2], [-4.0, 0.0], atol=0.5)
+
+
+def test_direct_alignment_still_wins_where_it_explains_the_frame_better():
+    """Every fit refused (an absurd inlier count), so each frame falls back: a sudden 12 px jolt
+    after a steady 4 px pan is found by direct alignment, not replaced by the 4 px prediction."""
+    an = MotionAnalyzer(build_config(min_inliers=5000), W, H)
+    xs = [4 * i for i in range(7)] + [24 + 12]
+    reps = [an.analyze(f, i) for i, f in enumerate(_pan(load_photo("astronaut"), xs))]
+    r = reps[-1]
+    assert r.status == FitStatus.DIRECT, (r.status, r.reason)
+    np.testing.assert_allclose(r.motion[:2, 2], [-12.0, 0.0], atol=0.3)

@@ -287,14 +287,18 @@ class MotionAnalyzer:
             fit = align_direct(self._prev_gray, gray, self.cfg.fit.model, max_side=256, max_iterations=30)
             if fit:
                 full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
-                if _plausible(full, self.size, self.cfg.fit.max_shift):
+                if not _plausible(full, self.size, self.cfg.fit.max_shift):
+                    rep.reason += "; direct alignment implausible"
+                elif self._recent and not self._explains_better(gray, np.asarray(fit.matrix, np.float64),
+                                                                self._S @ _predict(self._recent) @ self._S_inv):
+                    rep.reason += "; direct alignment explains the frame no better than the predicted motion"
+                else:
                     rep.status = FitStatus.DIRECT
                     rep.channel = "direct"
                     rep.motion = full
                     rep.rmse = float(fit.rmse) / self.scale if np.isfinite(fit.rmse) else float("nan")
                     self._recent.append(full)
                     return
-                rep.reason += "; direct alignment implausible"
             else:
                 rep.reason += f"; direct alignment failed: {fit.reason}"
         if first in ("direct", "predict") and self._recent:
@@ -303,6 +307,57 @@ class MotionAnalyzer:
             return
         rep.status = FitStatus.IDENTITY
         rep.motion = np.eye(3)
+
+
+    def _explains_better(self, gray: np.ndarray, motion: np.ndarray, predicted: np.ndarray) -> bool:
+        """Whether ``motion`` (analysis-frame pixels) brings ``gray`` onto the previous analysis frame
+        clearly better than ``predicted`` does: by :data:`DIRECT_MARGIN` of the prediction's error.
+
+        On a frame with little texture every motion matches about as well, and
+        the one the camera was already making is the safer guess.
+        """
+        e_direct = photometric_error(self._prev_gray, gray, motion)
+        e_pred = photometric_error(self._prev_gray, gray, predicted)
+        return e_direct <= (1.0 - DIRECT_MARGIN) * e_pred
+
+
+#: A direct alignment replaces the predicted motion only when it leaves at least this much less
+#: :func:`photometric_error` (a fraction of the prediction's).
+DIRECT_MARGIN = 0.1
+
+
+def photometric_error(prev: np.ndarray, cur: np.ndarray, motion: np.ndarray, *, min_overlap: float = 0.5) -> float:
+    """How badly ``motion`` brings ``cur`` back onto ``prev``: one minus their correlation, 0 (same) to 2.
+
+    ``motion`` maps ``prev``'s pixels to ``cur``'s.  Both images are lightly
+    blurred (sensor noise is not structure) and compared zero-mean and
+    normalised, as ECC compares them, so a change of exposure or of a lamp's
+    brightness does not count; only pixels that ``motion`` keeps inside
+    ``cur`` count, and a motion that keeps less than ``min_overlap`` of the
+    frame scores infinity.
+
+    >>> import numpy as np
+    >>> a = (np.indices((60, 80)).sum(0) % 16 * 16).astype(np.uint8)
+    >>> b = np.roll(a, 3, axis=1)                       # the scene moves 3 px right
+    >>> shift = np.array([[1, 0, 3], [0, 1, 0], [0, 0, 1]], float)
+    >>> photometric_error(a, b, shift) < 0.05 < photometric_error(a, b, np.eye(3))
+    True
+    """
+    h, w = prev.shape[:2]
+    M = np.asarray(motion, dtype=np.float64)
+    if not np.all(np.isfinite(M)):
+        return float("inf")
+    a = cv2.GaussianBlur(prev.astype(np.float32), (0, 0), 1.0)
+    b = cv2.GaussianBlur(cur.astype(np.float32), (0, 0), 1.0)
+    inv = cv2.WARP_INVERSE_MAP
+    back = cv2.warpPerspective(b, M, (w, h), flags=cv2.INTER_LINEAR | inv, borderMode=cv2.BORDER_CONSTANT)
+    valid = cv2.warpPerspective(np.ones((h, w), np.uint8), M, (w, h), flags=cv2.INTER_NEAREST | inv,
+                                borderMode=cv2.BORDER_CONSTANT) > 0
+    if int(valid.sum()) < min_overlap * h * w:
+        return float("inf")
+    x, y = a[valid] - a[valid].mean(), back[valid] - back[valid].mean()
+    norm = float(np.sqrt(np.dot(x, x) * np.dot(y, y)))
+    return 1.0 - float(np.dot(x, y)) / norm if norm > 0 else float("inf")
 
 
 def _plausible(m: np.ndarray, size: tuple[int, int], max_shift: float) -> bool:
@@ -315,8 +370,8 @@ def _plausible(m: np.ndarray, size: tuple[int, int], max_shift: float) -> bool:
         return False
     shift = np.hypot(*(p[:2] / p[2] - c[:2]))
     det = np.linalg.det(m[:2, :2])
-    # no camera zooms by more than 25 % between two frames
-    return shift <= max_shift * np.hypot(w, h) and 0.64 < det < 1.5625
+    # no camera zooms by more than 10 % between two frames (2.6 %, 30 fps, is a fast optical zoom)
+    return shift <= max_shift * np.hypot(w, h) and 0.81 < det < 1.21
 
 
 def _predict(recent) -> np.ndarray:
