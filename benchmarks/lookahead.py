@@ -28,11 +28,8 @@ LOOKAHEADS = (15, 30, 45, 60, 90, 120, 180)
 
 def residual(clip, cfg) -> tuple[float, float]:
     """(residual jitter px, mean zoom) of ``cfg``'s plan from the clip's exact motions."""
-    from steadyframe.bench.jitter import path_jitter
-
-    plan = _engine.plan(clip.motions(), clip.size, cfg)
-    shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
-    return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), clip.size), float(np.mean(plan.zoom))
+    jitter, plan = _engine.exact_residual(clip, cfg)
+    return jitter, float(np.mean(plan.zoom))
 
 
 def main(argv=None) -> int:

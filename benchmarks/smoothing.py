@@ -27,13 +27,9 @@ CANDIDATES = [("gaussian", 15), ("gaussian", 20), ("gaussian", 30), ("gaussian",
 
 def residual(clip, smoother: str, radius: int) -> float:
     """High-frequency misalignment (px) left when ``smoother`` plans the path from the exact motions."""
-    from steadyframe.bench.jitter import path_jitter
     from steadyframe.config import build_config
 
-    size = clip.size
-    plan = _engine.plan(clip.motions(), size, build_config(smoother=smoother, radius=radius))
-    shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
-    return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), size)
+    return _engine.exact_residual(clip, build_config(smoother=smoother, radius=radius))[0]
 
 
 def main(argv=None) -> int:
