@@ -308,7 +308,6 @@ class MotionAnalyzer:
         rep.status = FitStatus.IDENTITY
         rep.motion = np.eye(3)
 
-
     def _explains_better(self, gray: np.ndarray, motion: np.ndarray, predicted: np.ndarray) -> bool:
         """Whether ``motion`` (analysis-frame pixels) brings ``gray`` onto the previous analysis frame
         clearly better than ``predicted`` does: by :data:`DIRECT_MARGIN` of the prediction's error.
