@@ -135,3 +135,22 @@ def test_faint_texture_everywhere_is_not_taken_for_a_border(scene):
     res = roughness_from_frames(frames)
     assert res["failed_pairs"] == 0
     assert res["roughness_px"] == pytest.approx(roughness_of_track(path), rel=0.1)
+
+
+
+@pytest.mark.parametrize("jitter", ["vibration", "impacts"])
+def test_a_moving_lamp_over_a_dark_scene_does_not_hide_the_shake(jitter):
+    """The scene shakes; a saturated lamp with its glow and light pool moves on its own.
+
+    The measure follows the scene's known shake (a phase correlation that
+    weighs the lamp's smooth glow like texture measured 6.4 px for 3.4).
+    """
+    from steadyframe.bench.jitter import path_jitter
+    from steadyframe.bench.lowlight import lamp_clip, lamp_frames
+
+    clip = lamp_clip((320, 180), 90, 0, jitter=jitter)
+    res = roughness_from_frames(lamp_frames(clip))
+    exact = path_jitter(clip.jitter, clip.size, ends="linear")
+    assert exact > 3.0
+    assert res["failed_pairs"] == 0
+    assert res["hf_jitter_px"] == pytest.approx(exact, rel=0.1)

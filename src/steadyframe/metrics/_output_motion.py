@@ -15,7 +15,9 @@ centre is the running sum of those shifts; from it come
 Only translation is measured (the frame centre does not move under a rotation
 or zoom about it).  Borders -- black fill, or edges replicated by a warp -- are
 left out, from an explicit validity mask or, without one, by trimming the runs
-of flat pixels that reach each frame edge (:func:`flat_border_mask`).
+of flat pixels that reach each frame edge (:func:`flat_border_mask`); so are
+saturated lights and their glow (a lamp moving over a dark scene is not the
+scene's motion).
 """
 
 from __future__ import annotations
@@ -52,6 +54,25 @@ ERODE_PX = 3
 MIN_RESPONSE = 0.03
 #: Fewest valid pixels, as a fraction of the frame, for a registration.
 MIN_VALID = 0.1
+#: Luma (0-255, registration scale) from which a pixel is taken for a light
+#: source: it is left out, with :data:`LIGHT_MARGIN` px around it.
+SATURATED = 250
+#: Pixels around a saturated region left out with it (its glare edge).
+LIGHT_MARGIN = 4
+#: Sigma (px, registration scale) of the local mean taken off each plane before
+#: the phase correlation: the whitened spectrum would otherwise give a smooth
+#: blob of light (a lamp's glare, the pool it casts) as much weight as the
+#: scene's texture, and a moving lamp would be measured instead of the scene.
+FLATTEN_SIGMA = 6.0
+#: A pixel whose local mean exceeds this multiple of the frame's median local
+#: mean (and :data:`GLOW_FLOOR`) is in a light's glow, left out with it -- only
+#: in frames that hold a saturated light.
+GLOW_RATIO = 4.0
+GLOW_FLOOR = 48.0
+#: Sigma (px, registration scale) of the low-pass applied to the cross-power
+#: spectrum: the whitened spectrum gives sensor noise at the highest
+#: frequencies full weight, which in dark, noisy footage moves the peak.
+DENOISE_SIGMA = 1.0
 
 
 def roughness_of_track(track) -> float:
@@ -124,6 +145,18 @@ def flat_border_mask(gray: np.ndarray, step: float = FLAT_STEP) -> np.ndarray:
     return valid
 
 
+def _peak_offset(a: float, b: float, c: float) -> float:
+    """Sub-pixel offset of a peak b between neighbours a and c (Gaussian fit)."""
+    if a > 0 and c > 0 and b > 0:
+        la, lb, lc = math.log(a), math.log(b), math.log(c)
+        den = la - 2 * lb + lc
+        if den < 0:
+            return max(-0.5, min(0.5, 0.5 * (la - lc) / den))
+    lo, hi = max(a, 0.0), max(c, 0.0)
+    tot = lo + b + hi
+    return (hi - lo) / tot if tot > 0 else 0.0
+
+
 class OutputMotion:
     """Streaming measurer of the motion left in a video (see the module docstring).
 
@@ -132,11 +165,13 @@ class OutputMotion:
     one low-resolution spectrum and two floats per frame.
 
     Registration: the plane is shrunk by the integer factor that brings its
-    width nearest :data:`MOTION_WIDTH` (area averaging), its valid region's
-    mean is subtracted, it is weighted by a Hann window times the valid region
-    (eroded and feathered, so border edges carry no structure), and the peak of
-    the normalised cross-power spectrum with the previous frame gives the shift
-    (3x3 centroid for the sub-pixel part).
+    width nearest :data:`MOTION_WIDTH` (area averaging), its local mean
+    (:data:`FLATTEN_SIGMA`) is subtracted, it is weighted by a Hann window
+    times the valid region (eroded and feathered, so border edges carry no
+    structure; saturated lights and their glow are left out of it), and the
+    peak of the normalised cross-power spectrum with the previous frame,
+    low-passed (:data:`DENOISE_SIGMA`), gives the shift (a Gaussian fit to the
+    peak and its neighbours for the sub-pixel part).
 
     Parameters
     ----------
@@ -226,6 +261,12 @@ class OutputMotion:
             sw, sh = w // self._factor, h // self._factor
         self._small = (sw, sh)
         self._hann = cv2.createHanningWindow((sw, sh), cv2.CV_32F)
+        fy = sfft.fftfreq(sh)[:, None]
+        fx = sfft.rfftfreq(sw)[None, :]
+        f2 = fx * fx + fy * fy
+        band = np.exp(-2.0 * math.pi ** 2 * DENOISE_SIGMA ** 2 * f2)
+        # scaled so that identical frames still correlate with a peak of 1
+        self._band = band / float(sfft.irfft2(band, s=(sh, sw))[0, 0])
 
     def _shrink(self, plane: np.ndarray) -> np.ndarray:
         f = self._factor
@@ -238,6 +279,15 @@ class OutputMotion:
         """Phase-only spectrum of the windowed plane, or None (too little valid area)."""
         sh, sw = small.shape
         fs = small.astype(np.float32)
+        local = cv2.GaussianBlur(fs, (0, 0), FLATTEN_SIGMA, borderType=cv2.BORDER_REFLECT)
+        lights = small >= SATURATED
+        if lights.any():
+            glow = max(GLOW_RATIO * float(np.median(local)), GLOW_FLOOR)
+            lights |= local > glow
+            k = 2 * LIGHT_MARGIN + 1
+            lights = cv2.dilate(lights.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+            vmask = vmask & ~lights
+        fs -= local
         if vmask.all():
             wgt = self._hann
             mean = float(fs.mean())
@@ -264,7 +314,7 @@ class OutputMotion:
         return spec
 
     def _correlate(self, fa: np.ndarray, fb: np.ndarray):
-        c = sfft.irfft2(fb * np.conj(fa), s=self._small[::-1])
+        c = sfft.irfft2(fb * np.conj(fa) * self._band, s=self._small[::-1])
         idx = int(np.argmax(c))
         h, w = c.shape
         py, px = divmod(idx, w)
@@ -272,11 +322,9 @@ class OutputMotion:
             return None
         ys = (np.arange(py - 1, py + 2) % h)[:, None]
         xs = (np.arange(px - 1, px + 2) % w)[None, :]
-        blk = np.maximum(c[ys, xs], 0.0)
-        tot = float(blk.sum())
-        off = np.array([-1.0, 0.0, 1.0])
-        dx = px + float((blk.sum(axis=0) * off).sum()) / tot
-        dy = py + float((blk.sum(axis=1) * off).sum()) / tot
+        blk = c[ys, xs]
+        dx = px + _peak_offset(blk[1, 0], blk[1, 1], blk[1, 2])
+        dy = py + _peak_offset(blk[0, 1], blk[1, 1], blk[2, 1])
         if dx > w / 2:
             dx -= w
         if dy > h / 2:
