@@ -175,3 +175,28 @@ def test_grid_follows_the_aspect():
     cols, rows = grid_shape((1920, 1080))
     assert abs(cols * rows - 48) <= 6 and cols > rows
     assert grid_shape((1080, 1920))[::-1] == grid_shape((1920, 1080))
+
+
+def _sparse_background_run(prior):
+    """Background seen well for 3 frames, then in a few places only for 8 frames
+    (fewer cells than the dense object covers); the camera's corner errors."""
+    g = np.random.default_rng(11)
+    box = (200, 100, 200 + 0.45 * W, 100 + 0.55 * H)
+    errors = []
+    for t in range(11):
+        cam = compose_similarity(*g.normal(0, 3.0, 2), np.deg2rad(g.normal(0, 0.3)), 1.0)
+        src, dst, _ = scene(box, n_bg=150 if t < 3 else 10, n_obj=300, cam=cam, seed=40 + t)
+        c = background_consensus(src, dst, 2.0, prior=prior, frame_size=SIZE, rng=t)
+        prior.recent.append(c.matrix)
+        errors.append(corner_error(c.matrix, cam))
+    return np.array(errors)
+
+
+def test_where_the_object_was_keeps_the_background_when_it_is_seen_in_few_places(monkeypatch):
+    import steadyframe.motion.consensus as consensus
+
+    errors = _sparse_background_run(MotionPrior(deque(maxlen=5)))
+    assert errors.max() < 0.5
+    # without the object's remembered place, its larger spread wins within a few frames
+    monkeypatch.setattr(consensus, "REGION_WEIGHT", 0.0)
+    assert _sparse_background_run(MotionPrior(deque(maxlen=5))).max() > 3.0

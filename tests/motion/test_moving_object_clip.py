@@ -32,20 +32,26 @@ def _texture(shape, sigma, lo, hi, seed):
     return (lo + (hi - lo) * t).astype(np.float32)
 
 
-def render(with_object: bool, seed: int = 0):
-    """(frames, true frame-to-frame motions: None for the first frame)."""
+def render(with_object: bool, seed: int = 0, speeds=None):
+    """(frames, true frame-to-frame motions: None for the first frame).
+
+    ``speeds``: the object's (x, y) step relative to the background before
+    each frame (default :data:`SPEED` throughout)."""
     g = np.random.default_rng(seed)
     margin = 80
     world = _texture((H + 2 * margin, W + 2 * margin), 2.0, 90, 150, seed + 1)
     patch = _texture(OBJECT[::-1], 1.2, 20, 235, seed + 2)
     frames, cams = [], []
+    steps = np.array([SPEED] * FRAMES if speeds is None else speeds, float)
+    steps[0] = 0.0
+    pos = np.cumsum(steps, axis=0)
     for t in range(FRAMES):
         # a slow pan with shake larger than half the object's relative speed
         tx = -margin + 1.0 * t + g.normal(0, 2.0)
         ty = -margin + 0.5 * t + g.normal(0, 2.0)
         cam = compose_similarity(tx, ty, np.deg2rad(g.normal(0, 0.3)), 1.0)
         w = world.copy()
-        ox, oy = margin + 40 + SPEED[0] * t, margin + 30 + SPEED[1] * t
+        ox, oy = margin + 40 + int(round(pos[t, 0])), margin + 30 + int(round(pos[t, 1]))
         if with_object:
             w[oy:oy + OBJECT[1], ox:ox + OBJECT[0]] = patch
         f = cv2.warpAffine(w, cam[:2], (W, H), flags=cv2.INTER_LINEAR)
@@ -106,3 +112,13 @@ def test_spread_alone_is_not_enough_here(clips):
     (frames, truth), _ = clips
     err, _ = estimate(frames, truth, 2.0, use_prior=False)
     assert err.max() > 3.0
+
+
+def test_an_object_slowing_below_the_threshold_stays_rejected():
+    """Tracked at 5 px/frame, the object slows down to 1.4 px/frame, inside the
+    2 px threshold: the fit must not drift towards it."""
+    slow = np.clip(1.0 - np.arange(FRAMES) / 10.0, 0.28, 1.0)  # 5 px/frame down to 1.4 at frame 8
+    frames, truth = render(True, speeds=slow[:, None] * np.array(SPEED, float))
+    err, bg_share = estimate(frames, truth, 2.0)
+    assert bg_share[:6].max() < 0.5  # (later the slow object's pairs pass for background)
+    assert err.max() < 0.3

@@ -29,11 +29,26 @@ to it from frame to frame:
    labelled consistently whatever the camera's jitter, and the evidence adds
    up (capped at :data:`MAX_EVIDENCE`): a few frames where the object looks as
    spread as the background do not flip the decision.
-5. The winner is refit with the caller's motion model by a few rounds of
+   Where the object's pairs ended up last frame (the grid cells, when they
+   form a compact block) adds up to :data:`REGION_WEIGHT` for the motion whose
+   pairs lie outside them: a background seen in only a few places this frame
+   does not lose to the object for covering fewer cells.
+5. **A slowing object.** While a compact object is tracked, the threshold
+   follows its relative speed (at most :data:`SPEED_SHARE` of it, at least
+   :data:`NOISE_FLOOR` times the match noise measured on the background's own
+   pairs), so an object that slows down does not fall inside the threshold and
+   pull the fit towards itself; it is not forgotten while the winner still
+   leaves out many pairs, but its evidence fades (:data:`EVIDENCE_DECAY`) and
+   its place counts only for :data:`_REGION_FRESH` frames.  A rival reaching
+   across the frame (a road or a lawn nearer than the rest, with parallax) is
+   not taken for a compact object.
+6. The winner is refit with the caller's motion model by a few rounds of
    least squares weighted by the biweight of the residual (a redescending
    weight settles on the winner's motion, where refitting on a growing inlier
    set would drift to a compromise with a slow object), and the pairs within
-   ``threshold`` of that fit are kept.
+   ``threshold`` of that fit, and within :data:`MASK_SIGMAS` of the match
+   noise of its pairs, are kept (stray tracks at an object's edges otherwise
+   bias the fit).
 
 The threshold is a residual from one camera motion, so rotation and zoom need
 no allowance in it.  It must stay above the match noise and below about two
@@ -70,6 +85,28 @@ _RIVAL_MIN_PAIRS = 6
 PRIOR_WEIGHT = 0.2
 #: Evidence kept across frames is capped here (a wrong decision can recover).
 MAX_EVIDENCE = 2.0
+#: While an object is tracked the threshold is at most this fraction of its
+#: speed relative to the background (median over its own pairs, px/frame) ...
+SPEED_SHARE = 0.3
+#: ... and at least this fraction of the caller's threshold before the match
+#: noise is known, then :data:`NOISE_FLOOR` times the noise's sigma (px).
+MIN_THRESHOLD_SHARE = 0.25
+NOISE_FLOOR = 3.0
+#: Per frame in which a tracked object is no rival, its evidence is scaled by this.
+EVIDENCE_DECAY = 0.8
+#: The object's place counts only this many frames after it was last a rival.
+_REGION_FRESH = 2
+#: Evidence (log-odds) for the background added by where the tracked object was:
+#: the difference between the shares of the two motions' own pairs lying in
+#: the grid cells the object's pairs ended in last frame.
+REGION_WEIGHT = 2.0
+#: A region whose bounding box is larger than this share of the grid, or
+#: which fills less than MIN_FILL of that box, is not taken for an object's.
+MAX_REGION = 0.6
+MIN_FILL = 0.6
+#: Pairs farther than this many sigmas of the match noise from the background
+#: motion are not kept (when that is inside the threshold).
+MASK_SIGMAS = 4.0
 #: Frames without a second motion after which a tracked object is forgotten.
 _FORGET_AFTER = 3
 #: Minimal samples drawn per call.
@@ -145,8 +182,10 @@ class MotionPrior:
     frame-to-frame motions to (e.g. a ``deque(maxlen=5)``; it is read, never
     modified; default an own empty one, see :meth:`push`).  :attr:`motion`
     is their element-wise median.  :func:`background_consensus` keeps here the
-    tracked object's motion relative to the background and the evidence
-    gathered so far; :meth:`reset` forgets everything (at a cut, or a new
+    tracked object's motion relative to the background (``relative``), its
+    speed and the grid cells it was last seen in (``speed``, ``cells``), the
+    match noise of the background's pairs (``noise``, sigma in px) and the
+    evidence gathered so far; :meth:`reset` forgets everything (at a cut, or a new
     stream).
     """
 
@@ -154,6 +193,10 @@ class MotionPrior:
         self._own = recent is None
         self.recent = deque(maxlen=length) if recent is None else recent
         self.relative: np.ndarray | None = None
+        self.cells: np.ndarray | None = None
+        self.stale = 0
+        self.speed = math.inf
+        self.noise = math.inf
         self.evidence = 0.0
         self.misses = 0
 
@@ -162,6 +205,10 @@ class MotionPrior:
         if self._own:
             self.recent.clear()
         self.relative = None
+        self.cells = None
+        self.stale = 0
+        self.speed = math.inf
+        self.noise = math.inf
         self.evidence = 0.0
         self.misses = 0
 
@@ -187,6 +234,29 @@ def _as_prior(prior):
         m = prior.astype(np.float64)
         return (m if np.isfinite(m).all() else None), None
     return motion_prior(prior), None
+
+
+def _region(cells: np.ndarray, n_cells: int, cols: int) -> np.ndarray | None:
+    """Grid cells holding two or more of ``cells`` (bool, ``n_cells``), or None
+    when they are not a compact object's: they reach across the frame from one edge to the
+    opposite one (a nearer part of the scene, a road or a lawn, moving with
+    parallax), their bounding box covers more than :data:`MAX_REGION` of the
+    grid, or they fill less than :data:`MIN_FILL` of it (pairs scattered over
+    the frame, as a background seen in a few places is)."""
+    if cells.size == 0:
+        return None
+    counts = np.bincount(cells, minlength=n_cells)
+    m = counts >= 2  # a stray pair does not make a cell the object's
+    if not m.any():
+        return None
+    r, c = np.divmod(np.flatnonzero(m), cols)
+    rows = n_cells // cols
+    if (c.min() == 0 and c.max() == cols - 1) or (r.min() == 0 and r.max() == rows - 1):
+        return None  # across the whole frame: part of the scene (nearer, with parallax)
+    box = (r.max() - r.min() + 1) * (c.max() - c.min() + 1)
+    if box > MAX_REGION * n_cells or m.sum() < MIN_FILL * box:
+        return None
+    return m
 
 
 def _hypotheses(kind: str, s: np.ndarray, d: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -366,6 +436,7 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
         return undecided
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     vs, vd = s[vidx], d[vidx]
+    P, state = _as_prior(prior)
 
     # grid cells of the previous-frame positions
     if frame_size is not None:
@@ -374,11 +445,26 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
         x0, y0 = vs.min(axis=0)
         x1, y1 = vs.max(axis=0)
     span_x, span_y = max(x1 - x0, 1.0), max(y1 - y0, 1.0)
+    box = (x0, y0, x1, y1)
+    if (state is not None and state.relative is not None and state.cells is not None
+            and math.isfinite(state.speed)):
+        # a tracked compact object that slows down would fall within the
+        # threshold and pull the fit towards itself: the threshold follows its
+        # relative speed
+        floor = MIN_THRESHOLD_SHARE * threshold
+        if math.isfinite(state.noise):
+            floor = max(NOISE_FLOOR * state.noise, 0.05 * threshold)
+        threshold = min(threshold, max(floor, SPEED_SHARE * state.speed))
     cols, rows = grid_shape((span_x, span_y), GRID_CELLS)
     cx = np.clip(((vs[:, 0] - x0) * (cols / span_x)).astype(np.intp), 0, cols - 1)
     cy = np.clip(((vs[:, 1] - y0) * (rows / span_y)).astype(np.intp), 0, rows - 1)
     onehot = np.zeros((nv, cols * rows), np.float32)
-    onehot[np.arange(nv), cy * cols + cx] = 1.0
+    cell = cy * cols + cx
+    onehot[np.arange(nv), cell] = 1.0
+    dcx = np.clip(((vd[:, 0] - x0) * (cols / span_x)).astype(np.intp), 0, cols - 1)
+    dcy = np.clip(((vd[:, 1] - y0) * (rows / span_y)).astype(np.intp), 0, rows - 1)
+    dst_cell = dcy * cols + dcx
+    n_cells = cols * rows
     want = max(int(hypotheses), 1)
     min_sep = _MIN_SEPARATION * math.hypot(span_x, span_y)
     # hypotheses are searched on a random subset of a large set of pairs;
@@ -403,14 +489,23 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
             if (np.count_nonzero(inl_b[0] & inl_a[0]) >= 0.5 * max(n_b, 1) or n_b < _RIVAL_MIN_PAIRS
                     or sb[0] < RIVAL_SHARE * sa[0]):
                 B = None
-    P, state = _as_prior(prior)
-    box = (x0, y0, x1, y1)
     winner, win_s, other_s, evidence = A, float(sa[0]), 0.0, 0.0
     if B is None:
         if state is not None:
-            state.misses += 1
-            if state.misses >= _FORGET_AFTER:
-                state.relative, state.evidence = None, 0.0
+            left = ~inl_a[0]
+            if state.relative is not None and np.count_nonzero(left) >= max(_RIVAL_MIN_PAIRS, 0.1 * nv):
+                # the tracked object is still there, too slow or too small to
+                # be a rival this frame: it is not forgotten, and its speed is
+                # what the pairs the winner leaves out still move by
+                state.speed = float(np.median(_residuals(A, vs[left], vd[left])))
+                # what was learnt about it grows old
+                state.evidence *= EVIDENCE_DECAY
+                state.stale += 1
+            else:
+                state.misses += 1
+                if state.misses >= _FORGET_AFTER:
+                    state.relative, state.evidence, state.speed = None, 0.0, math.inf
+                    state.cells = None
     else:
         score_a, score_b = float(sa[0]), float(sb[0])
         e = math.log(max(score_a, 1e-9) / max(score_b, 1e-9))
@@ -428,6 +523,13 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
                 same = dev_ab < dev_ba
         if same is not None:
             e += state.evidence if same else -state.evidence
+        if (state is not None and state.cells is not None and state.cells.shape == (n_cells,)
+                and state.stale <= _REGION_FRESH):
+            # pairs where the tracked object was are the object's
+            own_a, own_b = inl_a[0] & ~inl_b[0], inl_b[0] & ~inl_a[0]
+            if own_a.any() and own_b.any():
+                e += REGION_WEIGHT * (float(state.cells[cell[own_b]].mean())
+                                      - float(state.cells[cell[own_a]].mean()))
         if e >= 0:
             winner, win_s, other_s, loser = A, score_a, score_b, B
         else:
@@ -437,11 +539,30 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
             state.relative = _relative(loser, winner)
             state.evidence = min(evidence, MAX_EVIDENCE)
             state.misses = 0
+            own = (inl_b[0] & ~inl_a[0]) if loser is B else (inl_a[0] & ~inl_b[0])
+            state.speed = (float(np.median(_residuals(winner, vs[own], vd[own]))) if own.any()
+                           else math.inf)
+            state.cells = _region(dst_cell[own], n_cells, cols)
+            state.stale = 0
+            # the match noise, from the winner's own pairs (a 2-D residual's
+            # median is 1.18 sigma): how low the threshold may follow the object
+            mine = (inl_a[0] & ~inl_b[0]) if winner is A else (inl_b[0] & ~inl_a[0])
+            if np.count_nonzero(mine) >= _RIVAL_MIN_PAIRS:
+                state.noise = float(np.median(_residuals(winner, vs[mine], vd[mine]))) / 1.18
 
     # refit with the caller's model (weighted least squares settling on the
     # winner's motion, not drifting towards a compromise with a slow object)
     matrix = _settle(model_cls, winner, vs, vd, threshold)
-    mask_v = _residuals(matrix, vs, vd) <= threshold
+    r = _residuals(matrix, vs, vd)
+    mask_v = r <= threshold
+    if np.count_nonzero(mask_v) >= max(_RIVAL_MIN_PAIRS, 2 * model_cls.min_samples):
+        # the pairs kept are those within a few sigmas of the match noise (a
+        # 2-D residual's median is 1.18 sigma), where that is inside the
+        # threshold: stray tracks (at an object's edges) then do not bias the fit
+        band = max(MASK_SIGMAS * float(np.median(r[mask_v])) / 1.18, 0.1 * threshold)
+        if band < threshold:
+            matrix = _settle(model_cls, matrix, vs, vd, band)
+            mask_v = _residuals(matrix, vs, vd) <= band
     mask = np.zeros(len(s), bool)
     mask[vidx] = mask_v
     return Consensus(mask, matrix, win_s, other_s, evidence)
