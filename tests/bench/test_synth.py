@@ -193,3 +193,13 @@ def test_truth_dict_and_write_clip(tmp_path):
     assert json.loads(paths["truth"].read_text())["n_frames"] == 6
     with pytest.raises(OptionError):
         write_clip(clip, tmp_path / "x", codec="vp9")
+
+
+def test_object_size_sets_the_moving_patch_side():
+    spec = SynthSpec(size=SMALL, n_frames=4, moving_object=True, object_size=0.5)
+    assert synthesize(spec).object_patch.shape[:2] == (90, 90)   # half of 180 px
+    assert synthesize(SynthSpec(size=SMALL, n_frames=4, moving_object=True)).object_patch.shape[:2] == (50, 50)
+    assert SynthSpec.from_dict(spec.to_dict()) == spec
+    for bad in (0.01, 0.95, float("nan")):
+        with pytest.raises(OptionError, match="object size"):
+            SynthSpec(size=SMALL, object_size=bad)

@@ -102,6 +102,8 @@ class SynthSpec:
     moving_object : bool
         Add an independently moving textured patch (a distractor that does not
         follow the camera).
+    object_size : float
+        Side of that patch as a fraction of the frame's shorter side.
     seed : int
         Seeds every random choice; same spec -> identical clip.
     """
@@ -117,6 +119,7 @@ class SynthSpec:
     noise: float = 0.0
     blur: float = 0.0
     moving_object: bool = False
+    object_size: float = 0.28
     seed: int = 0
 
     def __post_init__(self):
@@ -161,6 +164,10 @@ class SynthSpec:
         object.__setattr__(self, "blur", blur)
         object.__setattr__(self, "low_light", bool(self.low_light))
         object.__setattr__(self, "moving_object", bool(self.moving_object))
+        size = float(self.object_size)
+        if not (math.isfinite(size) and 0.05 <= size <= 0.9):
+            bad(f"object size must be 0.05..0.9 of the frame's shorter side, got {self.object_size!r}")
+        object.__setattr__(self, "object_size", size)
         if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
             bad(f"seed must be a non-negative integer, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
@@ -596,7 +603,7 @@ def synthesize(spec: SynthSpec) -> SynthClip:
         orng = np.random.default_rng([spec.seed, 0x0B1E])
         other = "chelsea" if spec.photo != "chelsea" else "coffee"
         src = load_photo(other)
-        side = max(8, int(round(0.28 * min(w, h))))
+        side = max(8, int(round(spec.object_size * min(w, h))))
         sh, sw = src.shape[:2]
         m = min(sh, sw)
         crop = src[(sh - m) // 2:(sh - m) // 2 + m, (sw - m) // 2:(sw - m) // 2 + m]
