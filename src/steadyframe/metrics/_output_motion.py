@@ -282,7 +282,7 @@ class OutputMotion:
         local = cv2.GaussianBlur(fs, (0, 0), FLATTEN_SIGMA, borderType=cv2.BORDER_REFLECT)
         lights = small >= SATURATED
         if lights.any():
-            glow = max(GLOW_RATIO * float(np.median(local)), GLOW_FLOOR)
+            glow = max(GLOW_RATIO * float(np.median(local[::4, ::4])), GLOW_FLOOR)
             lights |= local > glow
             k = 2 * LIGHT_MARGIN + 1
             lights = cv2.dilate(lights.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
