@@ -30,15 +30,21 @@ def plan(motions, size: tuple[int, int], cfg):
     return plan_clip(motions, size, cfg)
 
 
-def exact_residual(clip, cfg):
-    """``(residual jitter px, plan)`` of ``cfg`` planning from a synthetic clip's exact motions:
-    the high-frequency misalignment of each corrected frame against its ideal frame
+def plan_residual(clip, p) -> float:
+    """Residual jitter (px) of plan ``p`` on a synthetic clip: the high-frequency
+    misalignment of each corrected frame against its ideal frame
     (``bench.jitter.path_jitter``, cutoff 15 frames), in output pixels."""
     from steadyframe.bench.jitter import path_jitter
 
-    p = plan(clip.motions(), clip.size, cfg)
     shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
-    return path_jitter(np.einsum("nij,njk->nik", p.correction, shake), clip.size), p
+    return path_jitter(np.einsum("nij,njk->nik", p.correction, shake), clip.size)
+
+
+def exact_residual(clip, cfg):
+    """``(residual jitter px, plan)`` of ``cfg`` planning from a synthetic clip's exact motions
+    (:func:`plan_residual`)."""
+    p = plan(clip.motions(), clip.size, cfg)
+    return plan_residual(clip, p), p
 
 
 def analyze(frames: Iterable, cfg, size: tuple[int, int]) -> list:

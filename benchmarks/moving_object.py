@@ -61,18 +61,14 @@ def object_share(clip, channel: str = "klt") -> float:
 
 def residual(clip, options: dict) -> tuple[float, int]:
     """(residual jitter px, frames whose fit fell back) of ``options`` on the clip's frames."""
-    from steadyframe.bench.jitter import path_jitter
     from steadyframe.config import build_config
 
     cfg = build_config(**options)
     frames = (SimpleNamespace(image=img, luma=None, time=i / clip.spec.fps)
               for i, img in enumerate(clip.shaky_frames()))
     reports = _engine.analyze(frames, cfg, clip.size)
-    motions = np.stack([r.motion for r in reports[1:]])
-    plan = _engine.plan(motions, clip.size, cfg)
-    shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
-    return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), clip.size), \
-        sum(1 for r in reports if r.fell_back)
+    plan = _engine.plan(np.stack([r.motion for r in reports[1:]]), clip.size, cfg)
+    return _engine.plan_residual(clip, plan), sum(1 for r in reports if r.fell_back)
 
 
 def main(argv=None) -> int:
