@@ -10,8 +10,8 @@ table gives
   the object, from the object's known outline;
 * the residual jitter (the high-frequency misalignment of each corrected frame
   against its ideal frame, ``bench.jitter.path_jitter``, cutoff 15 frames, output
-  px) of the default settings on the clip without the object, and on the clip
-  with it: at the defaults and with each ``--reject`` threshold
+  px) of the ``--preset``'s settings on the clip without the object, and on the
+  clip with it: without rejection and with each ``--reject`` threshold
   (``reject_moving``, px).
 
 The motions are estimated by steadyframe's analysis on the decoded-equivalent
@@ -19,6 +19,7 @@ frames (no codec in between) and the path planned as ``stabilize`` plans it.
 
     .venv/bin/python -m benchmarks moving_object             # 9 clips x 240 frames, a few minutes
     .venv/bin/python -m benchmarks moving_object --quick     # 3 clips x 120 frames
+    .venv/bin/python -m benchmarks moving_object --preset uav --reject 2   # the drone preset
 """
 
 from __future__ import annotations
@@ -59,11 +60,11 @@ def object_share(clip, channel: str = "klt") -> float:
     return on / total if total else float("nan")
 
 
-def residual(clip, options: dict) -> tuple[float, int]:
-    """(residual jitter px, frames whose fit fell back) of ``options`` on the clip's frames."""
+def residual(clip, options: dict, preset: str = "default") -> tuple[float, int]:
+    """(residual jitter px, frames whose fit fell back) of ``preset`` with ``options`` on the clip's frames."""
     from steadyframe.config import build_config
 
-    cfg = build_config(**options)
+    cfg = build_config(preset, **options)
     frames = (SimpleNamespace(image=img, luma=None, time=i / clip.spec.fps)
               for i, img in enumerate(clip.shaky_frames()))
     reports = _engine.analyze(frames, cfg, clip.size)
@@ -80,6 +81,7 @@ def main(argv=None) -> int:
                     help="object side, fraction of the frame's shorter side (default 0.5)")
     ap.add_argument("--reject", type=float, action="append", default=None, metavar="PX",
                     help="reject_moving threshold to run (repeatable; default 2)")
+    ap.add_argument("--preset", default="default", help="steadyframe preset of every run (default: default)")
     args = ap.parse_args(argv)
     from steadyframe.bench.synth import SynthSpec, synthesize
 
@@ -87,7 +89,7 @@ def main(argv=None) -> int:
     n = 120 if args.quick else args.frames
     paths = ["pan"] if args.quick else ["pan", "zoom", "rotate"]
     jitters = ["vibration", "impacts", "handheld"]
-    head = ["clip", "features on object", "no object", "object, no rejection (default)"] + \
+    head = ["clip", "features on object", "no object", "object, no rejection"] + \
         [f"object, reject {r:g} px (× no object)" for r in rejects]
     rows, t0 = [], time.perf_counter()
     print(f"# {C.command(__name__, argv)}\n# {C.environment()}")
@@ -97,12 +99,12 @@ def main(argv=None) -> int:
         plain = synthesize(SynthSpec(**spec))
         moving = synthesize(SynthSpec(**spec, moving_object=True))
         share = object_share(moving)
-        base, _ = residual(plain, {})
+        base, _ = residual(plain, {}, args.preset)
         cells = [f"{path} {jit}", f"{100 * share:.0f} %", C.fmt(base, 3)]
-        for opts in [{}] + [{"reject_moving": r} for r in rejects]:
-            j, fb = residual(moving, opts)
+        for r in [0.0] + rejects:
+            j, fb = residual(moving, {"reject_moving": r}, args.preset)
             text = C.fmt(j, 3)
-            if opts and base > 0:
+            if r and base > 0:
                 text += f" ({j / base:.2f}×)"
             cells.append(text + (f", {fb} fell back" if fb else ""))
         rows.append(cells)
