@@ -12,6 +12,7 @@ from steadyframe.analysis import MotionAnalyzer, _Preprocessor, mask_light_sourc
 from steadyframe.bench import lowlight as L
 from steadyframe.bench.photos import load_photo
 from steadyframe.config import AnalysisConfig, build_config
+from steadyframe.types import OptionError
 
 W, H = 320, 240
 
@@ -95,6 +96,12 @@ def test_low_light_setting_on_and_off(scene):
     assert on.low_light
 
 
+def test_jolts_in_the_dark_with_a_moving_lamp_are_found():
+    r = L.run_lowlight(None, size=(480, 272), n_frames=90, jitter="impacts")
+    assert r["fallbacks"] >= 1          # the tracks were lost on the jolts
+    assert r["exact_out"] < 0.2 * r["exact_in"]
+
+
 def test_default_removes_most_jitter_on_a_dark_clip_with_a_moving_lamp():
     clip = L.lamp_clip((320, 180), 60, 0)
     frames = list(L.lamp_frames(clip))
@@ -104,6 +111,19 @@ def test_default_removes_most_jitter_on_a_dark_clip_with_a_moving_lamp():
     r = L.run_lowlight(None, size=(320, 180), n_frames=60)
     assert r["exact_removed"] >= 0.5
     assert r["exact_out"] < 0.5 * r["exact_in"]
+
+
+def test_a_headlamp_fixed_in_the_frame_does_not_hold_the_picture_still():
+    """The robot's own lamp: its pool of light stays put while the scene shakes under it.
+
+    Three 30 px jolts (frames 75-77) lose the tracks in the noise; direct alignment
+    of the raw frames, lamp left out, has to find them (it used to settle on the
+    lamp, and the output kept all of the input's jitter)."""
+    r = L.run_lowlight(None, size=(480, 272), n_frames=90, jitter="impacts", lamp="fixed")
+    assert r["clip"].endswith("lamp fixed")
+    assert r["exact_out"] < 0.5 * r["exact_in"]
+    with pytest.raises(OptionError, match="unknown lamp"):
+        next(L.lamp_frames(L.lamp_clip((64, 48), 3, 0), lamp="torch"))
 
 
 def test_cli_prints_the_lowlight_table(capsys):

@@ -24,6 +24,7 @@ import numpy as np
 
 from .config import AnalysisConfig, Config
 from .features import make_channel
+from ._lights import light_mask
 from .motion import MotionPrior, align_direct, fit_motion
 from .types import FitStatus, FrameReport, MotionFit
 
@@ -65,6 +66,18 @@ LOW_LIGHT_CLAHE = 2.5
 #: right fit after a jolt can rest on 15-20 % of the pairs (measured on the
 #: dark moving-lamp clips of ``bench lowlight``; ``min_inliers`` still applies).
 LOW_LIGHT_INLIER_FACTOR = 0.6
+
+
+class AnalysisPlane(np.ndarray):
+    """An analysis frame (an ordinary uint8 grey array) that, in low light, also
+    carries ``raw``: the same frame scaled but not denoised, masked or equalised,
+    which direct alignment registers (CLAHE's fixed tiles and the smooth fill of
+    masked lamps are structure that does not move with the scene)."""
+
+    raw: np.ndarray | None = None
+
+    def __array_finalize__(self, obj):
+        self.raw = getattr(obj, "raw", None)
 
 
 class _Preprocessor:
@@ -118,6 +131,7 @@ class _Preprocessor:
         if self.size != (gray.shape[1], gray.shape[0]):
             gray = cv2.resize(gray, self.size, interpolation=cv2.INTER_AREA)
         dark = self._decide(gray)
+        raw = gray
         d = self.cfg.denoise
         if d == "gaussian":
             gray = cv2.GaussianBlur(gray, (5, 5) if dark else (3, 3), 0)
@@ -131,6 +145,9 @@ class _Preprocessor:
             gray = self._clahe.apply(gray)
         elif dark:
             gray = self._dark_clahe.apply(gray)
+        if dark:
+            gray = gray.view(AnalysisPlane)
+            gray.raw = raw
         return gray
 
 
@@ -283,13 +300,17 @@ class MotionAnalyzer:
     def _fall_back(self, rep: FrameReport, gray: np.ndarray) -> None:
         first = self.cfg.fit.fallback
         if first == "direct":
-            # a fallback must stay cheap: a reduced copy and a short ECC
-            fit = align_direct(self._prev_gray, gray, self.cfg.fit.model, max_side=256, max_iterations=30)
+            # a fallback must stay cheap: a reduced copy and a short ECC; in low
+            # light on the frames as they were, before denoising and equalising
+            a, b = getattr(self._prev_gray, "raw", None), getattr(gray, "raw", None)
+            if a is None or b is None:
+                a, b = self._prev_gray, gray
+            fit = align_direct(a, b, self.cfg.fit.model, max_side=256, max_iterations=30)
             if fit:
                 full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
                 if not _plausible(full, self.size, self.cfg.fit.max_shift):
                     rep.reason += "; direct alignment implausible"
-                elif self._recent and not self._explains_better(gray, np.asarray(fit.matrix, np.float64),
+                elif self._recent and not self._explains_better(a, b, np.asarray(fit.matrix, np.float64),
                                                                 self._S @ _predict(self._recent) @ self._S_inv):
                     rep.reason += "; direct alignment explains the frame no better than the predicted motion"
                 else:
@@ -308,15 +329,16 @@ class MotionAnalyzer:
         rep.status = FitStatus.IDENTITY
         rep.motion = np.eye(3)
 
-    def _explains_better(self, gray: np.ndarray, motion: np.ndarray, predicted: np.ndarray) -> bool:
-        """Whether ``motion`` (analysis-frame pixels) brings ``gray`` onto the previous analysis frame
-        clearly better than ``predicted`` does: by :data:`DIRECT_MARGIN` of the prediction's error.
+    @staticmethod
+    def _explains_better(prev: np.ndarray, gray: np.ndarray, motion: np.ndarray, predicted: np.ndarray) -> bool:
+        """Whether ``motion`` (analysis-frame pixels) brings ``gray`` onto ``prev`` clearly
+        better than ``predicted`` does: by :data:`DIRECT_MARGIN` of the prediction's error.
 
         On a frame with little texture every motion matches about as well, and
         the one the camera was already making is the safer guess.
         """
-        e_direct = photometric_error(self._prev_gray, gray, motion)
-        e_pred = photometric_error(self._prev_gray, gray, predicted)
+        e_direct = photometric_error(prev, gray, motion)
+        e_pred = photometric_error(prev, gray, predicted)
         return e_direct <= (1.0 - DIRECT_MARGIN) * e_pred
 
 
@@ -353,6 +375,17 @@ def photometric_error(prev: np.ndarray, cur: np.ndarray, motion: np.ndarray, *, 
     valid = cv2.warpPerspective(np.ones((h, w), np.uint8), M, (w, h), flags=cv2.INTER_NEAREST | inv,
                                 borderMode=cv2.BORDER_CONSTANT) > 0
     if int(valid.sum()) < min_overlap * h * w:
+        return float("inf")
+    # lamps and their glow move on their own: they are not the scene
+    for img, warp in ((prev, False), (cur, True)):
+        if img.dtype == np.uint8:
+            lights = light_mask(img)
+            if lights is not None:
+                if warp:
+                    lights = cv2.warpPerspective(lights.astype(np.uint8), M, (w, h), flags=cv2.INTER_NEAREST | inv,
+                                                 borderMode=cv2.BORDER_CONSTANT) > 0
+                valid &= ~lights
+    if int(valid.sum()) < 0.25 * min_overlap * h * w:
         return float("inf")
     x, y = a[valid] - a[valid].mean(), back[valid] - back[valid].mean()
     norm = float(np.sqrt(np.dot(x, x) * np.dot(y, y)))

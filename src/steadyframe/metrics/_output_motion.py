@@ -30,6 +30,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy.ndimage import gaussian_filter1d
 
+from .._lights import FLATTEN_SIGMA, light_mask
 from ..types import InputError
 
 __all__ = ["OutputMotion", "roughness_from_frames", "roughness_of_track",
@@ -54,21 +55,6 @@ ERODE_PX = 3
 MIN_RESPONSE = 0.03
 #: Fewest valid pixels, as a fraction of the frame, for a registration.
 MIN_VALID = 0.1
-#: Luma (0-255, registration scale) from which a pixel is taken for a light
-#: source: it is left out, with :data:`LIGHT_MARGIN` px around it.
-SATURATED = 250
-#: Pixels around a saturated region left out with it (its glare edge).
-LIGHT_MARGIN = 4
-#: Sigma (px, registration scale) of the local mean taken off each plane before
-#: the phase correlation: the whitened spectrum would otherwise give a smooth
-#: blob of light (a lamp's glare, the pool it casts) as much weight as the
-#: scene's texture, and a moving lamp would be measured instead of the scene.
-FLATTEN_SIGMA = 6.0
-#: A pixel whose local mean exceeds this multiple of the frame's median local
-#: mean (and :data:`GLOW_FLOOR`) is in a light's glow, left out with it -- only
-#: in frames that hold a saturated light.
-GLOW_RATIO = 4.0
-GLOW_FLOOR = 48.0
 #: Sigma (px, registration scale) of the low-pass applied to the cross-power
 #: spectrum: the whitened spectrum gives sensor noise at the highest
 #: frequencies full weight, which in dark, noisy footage moves the peak.
@@ -196,6 +182,9 @@ class OutputMotion:
         self._shifts: list[tuple[float, float]] = []
         self._failed = 0
         self._n = 0
+        #: Height of the last correlation peak (1 for identical frames; noise
+        #: alone gives a few hundredths).
+        self.last_response = 0.0
 
     # ------------------------------------------------------------ input
     def push(self, luma, valid=None) -> tuple[float, float] | None:
@@ -280,12 +269,8 @@ class OutputMotion:
         sh, sw = small.shape
         fs = small.astype(np.float32)
         local = cv2.GaussianBlur(fs, (0, 0), FLATTEN_SIGMA, borderType=cv2.BORDER_REFLECT)
-        lights = small >= SATURATED
-        if lights.any():
-            glow = max(GLOW_RATIO * float(np.median(local[::4, ::4])), GLOW_FLOOR)
-            lights |= local > glow
-            k = 2 * LIGHT_MARGIN + 1
-            lights = cv2.dilate(lights.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+        lights = light_mask(small, local)
+        if lights is not None:
             vmask = vmask & ~lights
         fs -= local
         if vmask.all():
@@ -318,6 +303,7 @@ class OutputMotion:
         idx = int(np.argmax(c))
         h, w = c.shape
         py, px = divmod(idx, w)
+        self.last_response = float(c[py, px])
         if not c[py, px] >= MIN_RESPONSE:
             return None
         ys = (np.arange(py - 1, py + 2) % h)[:, None]
