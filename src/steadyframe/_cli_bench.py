@@ -88,9 +88,10 @@ def _cmd_lowlight(args) -> int:
     opts = {"channel": args.channel} if args.channel else {}
     rows = []
     if not args.video or args.synthetic:
-        for j in args.jitter or ("vibration",):
-            rows.append(L.run_lowlight(None, size=_size(args.size), n_frames=args.frames, seed=args.seed,
-                                       jitter=j, **opts))
+        for lamp in args.lamp or ("moving",):
+            for j in args.jitter or ("vibration",):
+                rows.append(L.run_lowlight(None, size=_size(args.size), n_frames=args.frames, seed=args.seed,
+                                           jitter=j, lamp=lamp, **opts))
     for v in args.video or ():
         rows.append(L.run_lowlight(v, max_frames=args.frames, **opts))
     if args.json:
@@ -177,6 +178,9 @@ def add_parsers(sub) -> None:
     ll.add_argument("--seed", type=int, default=0, help="synthesis seed (default: %(default)s)")
     ll.add_argument("--jitter", action="append", choices=["vibration", "impacts", "handheld"],
                     help="shake of the synthetic clip (repeatable; default: vibration)")
+    ll.add_argument("--lamp", action="append", choices=["moving", "fixed"],
+                    help="synthetic lamp moving over the picture, or fixed in the frame like a robot's "
+                         "headlamp (repeatable; default: moving)")
     ll.add_argument("--channel", choices=CHANNELS.names(), help="channel (default: the default settings')")
     ll.add_argument("--json", action="store_true", help="print the rows as one JSON document")
     ll.set_defaults(func=_cmd_lowlight)

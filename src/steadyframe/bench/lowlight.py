@@ -47,8 +47,16 @@ def lamp_clip(size=(480, 272), n_frames: int = 120, seed: int = 0, *, photo: str
                                 intensity=intensity, low_light=True, noise=0.0, seed=seed))
 
 
-def _lamp_centre(i: int, size, fps: float) -> tuple[float, float]:
+#: Where the lamp is: ``moving`` on its own path over the picture (a lamp carried
+#: by someone else), ``fixed`` in the frame (the robot's own headlamp: its pool of
+#: light stays put while the scene shakes under it).
+LAMPS = ("moving", "fixed")
+
+
+def _lamp_centre(i: int, size, fps: float, lamp: str = "moving") -> tuple[float, float]:
     w, h = size
+    if lamp == "fixed":
+        return (0.5 * w, 0.55 * h)
     t = i / fps
     return (w * (0.5 + 0.32 * math.sin(2 * math.pi * t / 3.7)),
             h * (0.45 + 0.25 * math.sin(2 * math.pi * t / 2.9 + 1.0)))
@@ -60,16 +68,18 @@ DARKEN = 0.2
 NOISE = 8.0
 
 
-def lamp_frames(clip: SynthClip, noise: float = NOISE):
-    """Yield the clip's shaky frames, darkened, with the moving lamp drawn in and sensor
-    noise of sigma ``noise`` grey levels added (BGR uint8, deterministic per clip seed)."""
+def lamp_frames(clip: SynthClip, noise: float = NOISE, lamp: str = "moving"):
+    """Yield the clip's shaky frames, darkened, with the lamp (:data:`LAMPS`) drawn in and
+    sensor noise of sigma ``noise`` grey levels added (BGR uint8, deterministic per clip seed)."""
+    if lamp not in LAMPS:
+        raise OptionError(f"unknown lamp {lamp!r}; choose one of {', '.join(LAMPS)}")
     w, h = clip.size
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     r = 0.045 * h
     sd = float(noise)
     rng = np.random.default_rng([clip.spec.seed, 0x1A4B])
     for i, frame in enumerate(clip.shaky_frames()):
-        cx, cy = _lamp_centre(i, clip.size, clip.spec.fps)
+        cx, cy = _lamp_centre(i, clip.size, clip.spec.fps, lamp)
         d2 = (xx - cx) ** 2 + (yy - cy) ** 2
         pool = 1.0 + 2.0 * np.exp(-d2 / (2 * (5 * r) ** 2))      # the light it casts
         glare = 255.0 * np.exp(-d2 / (2 * (1.6 * r) ** 2))
@@ -115,11 +125,11 @@ def _trimmed(src: Path, folder: Path, max_frames: int) -> tuple[Path, int, tuple
 
 
 def run_lowlight(video: str | os.PathLike | None = None, *, max_frames: int = 240, size=(480, 272),
-                 n_frames: int = 120, seed: int = 0, jitter: str = "vibration", preset: str = "default",
-                 **options) -> dict:
-    """Stabilize the synthetic lamp clip (shake ``jitter``: vibration, impacts or handheld) or
-    ``video`` (its first ``max_frames`` frames) with ``preset`` and ``options``; return the
-    input and output jitter and the share removed."""
+                 n_frames: int = 120, seed: int = 0, jitter: str = "vibration", lamp: str = "moving",
+                 preset: str = "default", **options) -> dict:
+    """Stabilize the synthetic lamp clip (shake ``jitter``: vibration, impacts or handheld;
+    ``lamp`` one of :data:`LAMPS`) or ``video`` (its first ``max_frames`` frames) with
+    ``preset`` and ``options``; return the input and output jitter and the share removed."""
     from ..api import stabilize
 
     if not 3 <= int(max_frames) <= 100_000:
@@ -131,8 +141,9 @@ def run_lowlight(video: str | os.PathLike | None = None, *, max_frames: int = 24
         if video is None:
             clip = lamp_clip(size, n_frames, seed, jitter=jitter)
             src = tmp / "input.mkv"
-            _encode(lamp_frames(clip), src, clip.size, clip.spec.fps, "ffv1")
-            name, frames = f"synthetic lamp {clip.size[0]}x{clip.size[1]} {jitter}", clip.n_frames
+            _encode(lamp_frames(clip, lamp=lamp), src, clip.size, clip.spec.fps, "ffv1")
+            where = "" if lamp == "moving" else f", lamp {lamp}"
+            name, frames = f"synthetic lamp {clip.size[0]}x{clip.size[1]} {jitter}{where}", clip.n_frames
         else:
             if not Path(video).is_file():
                 raise InputError(f"video not found: {video}")
