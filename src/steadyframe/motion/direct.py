@@ -169,12 +169,15 @@ def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
         warp = np.eye(2, 3, dtype=np.float32)
     warp[0, 2], warp[1, 2] = dx, dy
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, int(max_iterations), float(eps))
-    shifted = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]])
+    def registered() -> MotionFit:  # the registered shift, standing on its own
+        shifted = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]])
+        return MotionFit(_unscale(shifted, f), empty, "", float("nan"))
+
     try:
         cc, warp = cv2.findTransformECC(a, b, warp, motion, criteria, mask, int(gauss_filter))
     except cv2.error as exc:
         if shift is not None:
-            return MotionFit(_unscale(shifted, f), empty, "", float("nan"))
+            return registered()
         return fail(f"ECC did not converge: {_short(exc)}")
     W = np.eye(3)
     W[: warp.shape[0], :] = warp
@@ -182,8 +185,7 @@ def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
         return fail("ECC did not converge: non-finite warp")
     if cc < MIN_CORRELATION:
         if shift is not None:
-            # noise swamps the correlation (a dark frame): the registered shift stands
-            return MotionFit(_unscale(shifted, f), empty, "", float("nan"))
+            return registered()  # noise swamps the correlation (a dark frame)
         return fail(f"ECC correlation too low: {cc:.2f} < {MIN_CORRELATION}")
     if shift is not None:
         centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0, 1.0])
@@ -191,8 +193,8 @@ def align_direct(prev_gray, gray, model: str, *, max_iterations: int = 50,
         if moved[2] <= 1e-9 or math.hypot(moved[0] / moved[2] - centre[0] - dx,
                                           moved[1] / moved[2] - centre[1] - dy) > ECC_DRIFT:
             # ECC wandered off the registered shift (to a lamp's glow, or a
-            # repeating texture's next period): the registration stands
-            return MotionFit(_unscale(shifted, f), empty, "", float("nan"))
+            # repeating texture's next period)
+            return registered()
     if model == "similarity":
         # closest similarity over the frame (not just the 2x2 part about the origin)
         gx, gy = np.meshgrid(np.linspace(0, w - 1, 5), np.linspace(0, h - 1, 5))
