@@ -102,6 +102,13 @@ def test_jolts_in_the_dark_with_a_moving_lamp_are_found():
     assert r["exact_out"] < 0.2 * r["exact_in"]
 
 
+def test_a_right_fit_on_few_noisy_tracks_is_kept_where_alignment_fails():
+    """Fixed headlamp, seed 2, frame 67: 47 of 328 tracks (14 %, under the low-light floor)
+    give the right motion, direct alignment finds no clear peak; the prediction was 31 px off."""
+    r = L.run_lowlight(None, size=(480, 272), n_frames=90, jitter="impacts", lamp="fixed", seed=2)
+    assert r["exact_out"] < 0.2 * r["exact_in"]
+
+
 def test_default_removes_most_jitter_on_a_dark_clip_with_a_moving_lamp():
     clip = L.lamp_clip((320, 180), 60, 0)
     frames = list(L.lamp_frames(clip))

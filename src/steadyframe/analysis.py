@@ -264,7 +264,9 @@ class MotionAnalyzer:
         ratio = self.cfg.fit.min_inlier_ratio * (LOW_LIGHT_INLIER_FACTOR if self._pre.low_light else 1.0)
         # pairs on a rejected moving object are not failures of the fit: judge it on the rest
         considered = len(full) - int(getattr(fit, "moving", 0) or 0)
+        weak = None
         if fit and fit.n_inliers < ratio * considered:
+            weak = fit
             fit = MotionFit.failed(f"too few inliers: {fit.n_inliers} of {len(full)} "
                                    f"({100 * fit.n_inliers / len(full):.0f} % < {100 * ratio:.0f} %)", len(full))
         t3 = time.perf_counter()
@@ -273,7 +275,7 @@ class MotionAnalyzer:
             self._accept(rep, fit)
         else:
             rep.reason = fit.reason
-            self._fall_back(rep, gray)
+            self._fall_back(rep, gray, weak)
         t4 = time.perf_counter()
         rep.timings_ms = {
             "prepare": (t1 - t0) * 1e3,
@@ -297,7 +299,10 @@ class MotionAnalyzer:
         rep.rmse = float(fit.rmse)
         self._recent.append(rep.motion)
 
-    def _fall_back(self, rep: FrameReport, gray: np.ndarray) -> None:
+    def _fall_back(self, rep: FrameReport, gray: np.ndarray, weak: MotionFit | None = None) -> None:
+        """Motion for a frame whose fit failed: direct alignment, then ``weak`` (a fit refused
+        only for its small share of inliers), then the predicted motion, then identity; the
+        first two only where they explain the frame clearly better than the prediction."""
         first = self.cfg.fit.fallback
         if first == "direct":
             # a fallback must stay cheap: a reduced copy and a short ECC; in low
@@ -322,6 +327,17 @@ class MotionAnalyzer:
                     return
             else:
                 rep.reason += f"; direct alignment failed: {fit.reason}"
+        if weak is not None and first in ("direct", "predict") and self._recent:
+            a, b = getattr(self._prev_gray, "raw", None), getattr(gray, "raw", None)
+            if a is None or b is None:
+                a, b = self._prev_gray, gray
+            m = self._S @ np.asarray(weak.matrix, np.float64) @ self._S_inv
+            if self._explains_better(a, b, m, self._S @ _predict(self._recent) @ self._S_inv):
+                # its inliers are few (noise added tracks that fit nothing), but they are right
+                rep.status = FitStatus.OK
+                rep.reason += "; kept: explains the frame better than the predicted motion"
+                self._accept(rep, weak)
+                return
         if first in ("direct", "predict") and self._recent:
             rep.status = FitStatus.PREDICTED
             rep.motion = _predict(self._recent)
