@@ -305,11 +305,8 @@ class MotionAnalyzer:
         first two only where they explain the frame clearly better than the prediction."""
         first = self.cfg.fit.fallback
         if first == "direct":
-            # a fallback must stay cheap: a reduced copy and a short ECC; in low
-            # light on the frames as they were, before denoising and equalising
-            a, b = getattr(self._prev_gray, "raw", None), getattr(gray, "raw", None)
-            if a is None or b is None:
-                a, b = self._prev_gray, gray
+            # a fallback must stay cheap: a reduced copy and a short ECC
+            a, b = self._as_they_were(gray)
             fit = align_direct(a, b, self.cfg.fit.model, max_side=256, max_iterations=30)
             if fit:
                 full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
@@ -328,9 +325,7 @@ class MotionAnalyzer:
             else:
                 rep.reason += f"; direct alignment failed: {fit.reason}"
         if weak is not None and first in ("direct", "predict") and self._recent:
-            a, b = getattr(self._prev_gray, "raw", None), getattr(gray, "raw", None)
-            if a is None or b is None:
-                a, b = self._prev_gray, gray
+            a, b = self._as_they_were(gray)
             m = self._S @ np.asarray(weak.matrix, np.float64) @ self._S_inv
             if self._explains_better(a, b, m, self._S @ _predict(self._recent) @ self._S_inv):
                 # its inliers are few (noise added tracks that fit nothing), but they are right
@@ -344,6 +339,12 @@ class MotionAnalyzer:
             return
         rep.status = FitStatus.IDENTITY
         rep.motion = np.eye(3)
+
+    def _as_they_were(self, gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The previous and this analysis frame to register directly: in low light as they
+        were, before denoising, lamp fill and CLAHE (:class:`AnalysisPlane`), else as analysed."""
+        a, b = getattr(self._prev_gray, "raw", None), getattr(gray, "raw", None)
+        return (self._prev_gray, gray) if a is None or b is None else (a, b)
 
     @staticmethod
     def _explains_better(prev: np.ndarray, gray: np.ndarray, motion: np.ndarray, predicted: np.ndarray) -> bool:
