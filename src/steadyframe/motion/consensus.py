@@ -192,23 +192,22 @@ class MotionPrior:
     def __init__(self, recent=None, length: int = 5):
         self._own = recent is None
         self.recent = deque(maxlen=length) if recent is None else recent
-        self.relative: np.ndarray | None = None
-        self.cells: np.ndarray | None = None
-        self.stale = 0
-        self.speed = math.inf
         self.noise = math.inf
-        self.evidence = 0.0
-        self.misses = 0
+        self.forget()
 
     def reset(self) -> None:
         """Forget the tracked object (and the motions, when this prior owns them)."""
         if self._own:
             self.recent.clear()
-        self.relative = None
-        self.cells = None
+        self.noise = math.inf
+        self.forget()
+
+    def forget(self) -> None:
+        """Forget the tracked object (its motion, speed, place and evidence); keep the rest."""
+        self.relative: np.ndarray | None = None
+        self.cells: np.ndarray | None = None
         self.stale = 0
         self.speed = math.inf
-        self.noise = math.inf
         self.evidence = 0.0
         self.misses = 0
 
@@ -234,6 +233,11 @@ def _as_prior(prior):
         m = prior.astype(np.float64)
         return (m if np.isfinite(m).all() else None), None
     return motion_prior(prior), None
+
+
+def _noise_sigma(residuals: np.ndarray) -> float:
+    """Per-axis sigma of Gaussian match noise from 2-D residual lengths (their median is 1.18 sigma)."""
+    return float(np.median(residuals)) / 1.18
 
 
 def _region(cells: np.ndarray, n_cells: int, cols: int) -> np.ndarray | None:
@@ -504,8 +508,7 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
             else:
                 state.misses += 1
                 if state.misses >= _FORGET_AFTER:
-                    state.relative, state.evidence, state.speed = None, 0.0, math.inf
-                    state.cells = None
+                    state.forget()
     else:
         score_a, score_b = float(sa[0]), float(sb[0])
         e = math.log(max(score_a, 1e-9) / max(score_b, 1e-9))
@@ -523,10 +526,10 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
                 same = dev_ab < dev_ba
         if same is not None:
             e += state.evidence if same else -state.evidence
+        own_a, own_b = inl_a[0] & ~inl_b[0], inl_b[0] & ~inl_a[0]  # each motion's own pairs
         if (state is not None and state.cells is not None and state.cells.shape == (n_cells,)
                 and state.stale <= _REGION_FRESH):
             # pairs where the tracked object was are the object's
-            own_a, own_b = inl_a[0] & ~inl_b[0], inl_b[0] & ~inl_a[0]
             if own_a.any() and own_b.any():
                 e += REGION_WEIGHT * (float(state.cells[cell[own_b]].mean())
                                       - float(state.cells[cell[own_a]].mean()))
@@ -539,16 +542,15 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
             state.relative = _relative(loser, winner)
             state.evidence = min(evidence, MAX_EVIDENCE)
             state.misses = 0
-            own = (inl_b[0] & ~inl_a[0]) if loser is B else (inl_a[0] & ~inl_b[0])
+            own, mine = (own_b, own_a) if loser is B else (own_a, own_b)
             state.speed = (float(np.median(_residuals(winner, vs[own], vd[own]))) if own.any()
                            else math.inf)
             state.cells = _region(dst_cell[own], n_cells, cols)
             state.stale = 0
-            # the match noise, from the winner's own pairs (a 2-D residual's
-            # median is 1.18 sigma): how low the threshold may follow the object
-            mine = (inl_a[0] & ~inl_b[0]) if winner is A else (inl_b[0] & ~inl_a[0])
+            # the match noise, from the winner's own pairs: how low the
+            # threshold may follow the object
             if np.count_nonzero(mine) >= _RIVAL_MIN_PAIRS:
-                state.noise = float(np.median(_residuals(winner, vs[mine], vd[mine]))) / 1.18
+                state.noise = _noise_sigma(_residuals(winner, vs[mine], vd[mine]))
 
     # refit with the caller's model (weighted least squares settling on the
     # winner's motion, not drifting towards a compromise with a slow object)
@@ -556,10 +558,10 @@ def background_consensus(src, dst, threshold: float, *, model: str = "similarity
     r = _residuals(matrix, vs, vd)
     mask_v = r <= threshold
     if np.count_nonzero(mask_v) >= max(_RIVAL_MIN_PAIRS, 2 * model_cls.min_samples):
-        # the pairs kept are those within a few sigmas of the match noise (a
-        # 2-D residual's median is 1.18 sigma), where that is inside the
-        # threshold: stray tracks (at an object's edges) then do not bias the fit
-        band = max(MASK_SIGMAS * float(np.median(r[mask_v])) / 1.18, 0.1 * threshold)
+        # the pairs kept are those within a few sigmas of the match noise, where
+        # that is inside the threshold: stray tracks (at an object's edges)
+        # then do not bias the fit
+        band = max(MASK_SIGMAS * _noise_sigma(r[mask_v]), 0.1 * threshold)
         if band < threshold:
             matrix = _settle(model_cls, matrix, vs, vd, band)
             mask_v = _residuals(matrix, vs, vd) <= band
