@@ -304,16 +304,19 @@ class MotionAnalyzer:
         only for its small share of inliers), then the predicted motion, then identity; the
         first two only where they explain the frame clearly better than the prediction."""
         first = self.cfg.fit.fallback
+        a, b = self._as_they_were(gray)  # the frames to register directly
+        predicted = _predict(self._recent) if self._recent else None
+        # the prediction in analysis-frame pixels, which the candidates are judged against
+        pred_a = None if predicted is None else self._S @ predicted @ self._S_inv
         if first == "direct":
             # a fallback must stay cheap: a reduced copy and a short ECC
-            a, b = self._as_they_were(gray)
             fit = align_direct(a, b, self.cfg.fit.model, max_side=256, max_iterations=30)
             if fit:
                 full = self._S_inv @ np.asarray(fit.matrix, dtype=np.float64) @ self._S
                 if not _plausible(full, self.size, self.cfg.fit.max_shift):
                     rep.reason += "; direct alignment implausible"
-                elif self._recent and not self._explains_better(a, b, np.asarray(fit.matrix, np.float64),
-                                                                self._S @ _predict(self._recent) @ self._S_inv):
+                elif pred_a is not None and not self._explains_better(a, b, np.asarray(fit.matrix, np.float64),
+                                                                      pred_a):
                     rep.reason += "; direct alignment explains the frame no better than the predicted motion"
                 else:
                     rep.status = FitStatus.DIRECT
@@ -324,18 +327,17 @@ class MotionAnalyzer:
                     return
             else:
                 rep.reason += f"; direct alignment failed: {fit.reason}"
-        if weak is not None and first in ("direct", "predict") and self._recent:
-            a, b = self._as_they_were(gray)
+        if weak is not None and first in ("direct", "predict") and pred_a is not None:
             m = self._S @ np.asarray(weak.matrix, np.float64) @ self._S_inv
-            if self._explains_better(a, b, m, self._S @ _predict(self._recent) @ self._S_inv):
+            if self._explains_better(a, b, m, pred_a):
                 # its inliers are few (noise added tracks that fit nothing), but they are right
                 rep.status = FitStatus.OK
                 rep.reason += "; kept: explains the frame better than the predicted motion"
                 self._accept(rep, weak)
                 return
-        if first in ("direct", "predict") and self._recent:
+        if first in ("direct", "predict") and predicted is not None:
             rep.status = FitStatus.PREDICTED
-            rep.motion = _predict(self._recent)
+            rep.motion = predicted
             return
         rep.status = FitStatus.IDENTITY
         rep.motion = np.eye(3)
