@@ -2,7 +2,7 @@
 
 Synthetic clips (bench.synth) over a low-contrast background photograph, with a
 textured patch (a second photograph, ``--object-size`` of the frame's shorter
-side) moving on its own smooth path at up to about 5 px/frame.  Each clip is
+side) moving on its own smooth path at up to 5-7 px/frame.  Each clip is
 also rendered without the object, same shake and path.  For every clip the
 table gives
 
@@ -17,7 +17,7 @@ table gives
 The motions are estimated by steadyframe's analysis on the decoded-equivalent
 frames (no codec in between) and the path planned as ``stabilize`` plans it.
 
-    .venv/bin/python -m benchmarks moving_object             # 9 clips x 240 frames, a few minutes
+    .venv/bin/python -m benchmarks moving_object             # 9 clips x 240 frames, under a minute
     .venv/bin/python -m benchmarks moving_object --quick     # 3 clips x 120 frames
     .venv/bin/python -m benchmarks moving_object --preset uav --reject 2   # the drone preset
 """
