@@ -117,11 +117,11 @@ CUT_DIR = C.WORK_DIR / "framing"
 
 # ------------------------------------------------------------------ configurations
 def default_configs() -> str:
-    """``default``, then ``border=fill`` and ``border=crop`` where those policies are registered."""
+    """``default``, then ``border=fit``, ``border=fill`` and ``border=crop`` where those policies are registered."""
     from steadyframe.render import BORDERS
 
     names = set(BORDERS.names())
-    return ";".join(["default"] + [f"border={b}" for b in ("fill", "crop") if b in names])
+    return ";".join(["default"] + [f"border={b}" for b in ("fit", "fill", "crop") if b in names])
 
 
 def parse_configs(text: str) -> list[tuple[str, dict]]:
@@ -652,9 +652,10 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
         out.append(C.table([x for i, x in enumerate(sh) if i not in sdrop],
                            [[x for i, x in enumerate(r) if i not in sdrop] for r in srows], digits=3))
         vs = next((lab for lab in labels if lab.startswith("vid.stab optzoom=1")), None)
-        line = _targets(cs, "default", vs) if "default" in labels and vs else None
-        if line:
-            out.append("\n" + line)
+        for own in ("default", "border=fit"):
+            line = _targets(cs, own, vs) if own in labels and vs else None
+            if line:
+                out.append("\n" + line)
         fill = next((lab for lab in labels if lab.startswith("border=fill")), None)
         line = _fill_targets(cs, fill, "default") if fill else None
         if line:

@@ -129,8 +129,8 @@ def _shaky_motions(n=120, amp=6.0, seed=1):
     return np.stack(out)
 
 
-@pytest.mark.parametrize("border", ["crop", "adaptive"])
-@pytest.mark.parametrize("lookahead", [0, 3, 10])
+@pytest.mark.parametrize("border", ["crop", "adaptive", "fit"])
+@pytest.mark.parametrize("lookahead", [0, 3, 10, 40])
 def test_crop_and_adaptive_keep_borders_out_with_a_bounded_lookahead(border, lookahead):
     cfg = build_config(border=border, max_zoom=3.0, lookahead=lookahead, radius=10)
     W, zoom = _follow(cfg, _shaky_motions(), lookahead, zoom=True)
@@ -141,8 +141,8 @@ def test_crop_and_adaptive_keep_borders_out_with_a_bounded_lookahead(border, loo
         assert np.all(np.diff(zoom) >= -1e-6)  # a crop never zooms back out mid-clip
 
 
-@pytest.mark.parametrize("border", ["crop", "adaptive"])
-@pytest.mark.parametrize("lookahead", [None, 0, 10])
+@pytest.mark.parametrize("border", ["crop", "adaptive", "fit"])
+@pytest.mark.parametrize("lookahead", [None, 0, 10, 40])
 def test_no_border_even_where_the_weak_path_needs_more_than_max_zoom(border, lookahead):
     """A zoom cap below what the shake needs: the correction is eased towards none, never a border."""
     cfg = build_config(border=border, max_zoom=1.02, lookahead=lookahead, radius=10)

@@ -32,7 +32,7 @@ def add_parsers(sub) -> None:
     from .config import option_choices
 
     p.add_argument("--border", choices=option_choices("border"),
-                   help="border policy; crop, adaptive and fill work within the lookahead (default: replicate)")
+                   help="border policy; crop, adaptive, fit and fill work within the lookahead (default: replicate)")
     p.add_argument("--crop-ratio", type=float, metavar="R",
                    help="l1 smoother: keep this fraction of each side (default: 0.9 live)")
     p.add_argument("--loop", action="store_true", help="play a file or folder again when it ends")

@@ -311,6 +311,10 @@ class RenderConfig:
         whole clip), ``fill``, ``black``, ``replicate``, ``reflect`` ...
     max_zoom : float
         Upper bound of the crop zoom (1.0 = none).
+    zoom_cost : float
+        ``fit`` border: what the wider view is worth against steadiness (0:
+        the zoom the smoothed path needs; larger: less zoom, the path bent
+        into the frame instead).
     extra_zoom : float
         A further zoom in percent on top of the border policy's (negative
         zooms out), as vid.stab's ``zoom``.
@@ -322,6 +326,7 @@ class RenderConfig:
 
     border: str = "adaptive"
     max_zoom: float = 1.5
+    zoom_cost: float = 0.5
     extra_zoom: float = 0.0
     interpolation: str = "cubic"
     codec: str = "h264"
@@ -334,6 +339,8 @@ class RenderConfig:
 
         BORDERS.get(self.border)
         _check(1.0 <= self.max_zoom <= 4.0, f"max zoom must be in [1, 4], got {self.max_zoom}")
+        _check(isinstance(self.zoom_cost, (int, float)) and not isinstance(self.zoom_cost, bool)
+               and 0 <= self.zoom_cost <= 100, f"zoom cost must be in [0, 100], got {self.zoom_cost!r}")
         _check(isinstance(self.extra_zoom, (int, float)) and -50 <= self.extra_zoom <= 300,
                f"extra zoom must be in [-50, 300] percent, got {self.extra_zoom!r}")
         _one_of(self.interpolation, {"nearest", "linear", "cubic"}, "interpolation")
@@ -463,6 +470,8 @@ OPTIONS: dict[str, Option] = {
     "interpolation": Option("render", "interpolation", "interpolation of the warp (cubic: sharper, linear: faster)",
                             ("nearest", "linear", "cubic")),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
+    "zoom_cost": Option("render", "zoom_cost", "fit border: what the wider view is worth against steadiness "
+                        "(0: zoom as the path needs; larger: less zoom)"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
     "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),
     "denoise": Option("analysis", "denoise", "denoising of the analysis frame",

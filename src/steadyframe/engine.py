@@ -155,7 +155,8 @@ def file_lookahead(cfg: Config) -> int | None:
 
 
 def _border_of(cfg: Config) -> BorderPolicy:
-    return make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius))
+    return make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius),
+                       zoom_cost=cfg.render.zoom_cost)
 
 
 def weak_smoother(cfg: Config, smoother, border: BorderPolicy):
@@ -221,7 +222,7 @@ class PathFollower:
         self._extra = zoom_matrix(1.0 + cfg.render.extra_zoom / 100.0, self.size) if cfg.render.extra_zoom else None
         self.smoother = make_smoother(cfg.smooth)
         self.border: BorderPolicy = make_border(cfg.render.border, self.size, max_zoom=cfg.render.max_zoom,
-                                                radius=max(1, cfg.smooth.radius))
+                                                radius=max(1, cfg.smooth.radius), zoom_cost=cfg.render.zoom_cost)
         self._plans = bool(getattr(self.smoother, "plans_corrections", False))
         # a border policy that fits the path into its crop gets a lightly smoothed path beside it
         self._weak = weak_smoother(cfg, self.smoother, self.border)

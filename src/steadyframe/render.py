@@ -5,7 +5,9 @@ uncovers is dealt with: filled with a constant (``black``), by replicating or
 mirroring the edge (``replicate``, ``reflect``), or hidden by zooming in
 (``crop``: one zoom for the whole clip, the least that the path needs, the path
 eased back where even that would show a border; ``adaptive``, the default: a
-smooth zoom that follows what each stretch of the path needs).  Every policy is registered in
+smooth zoom that follows what each stretch of the path needs; ``fit``: the zoom
+and the path chosen together, less zoom for a little steadiness,
+:mod:`steadyframe.fit_frame`).  Every policy is registered in
 :data:`BORDERS` under its name and offers two ways to run:
 
 * :meth:`BorderPolicy.plan` -- final corrections and zooms for a whole clip;
@@ -465,9 +467,18 @@ class FillBorder(BorderPolicy):
     fills: ClassVar[bool] = True
 
 
-def make_border(name: str, size: tuple[int, int], *, max_zoom: float = 1.5, radius: int = 15) -> BorderPolicy:
-    """The border policy registered as ``name`` for ``size`` frames (OptionError if unknown)."""
-    return BORDERS.get(name)(size=(int(size[0]), int(size[1])), max_zoom=float(max_zoom), radius=int(radius))
+def make_border(name: str, size: tuple[int, int], *, max_zoom: float = 1.5, radius: int = 15,
+                **settings) -> BorderPolicy:
+    """The border policy registered as ``name`` for ``size`` frames (OptionError if unknown).
+
+    ``settings`` (e.g. ``zoom_cost``) go to the policies that have them; the others ignore them.
+    """
+    from dataclasses import fields
+
+    cls = BORDERS.get(name)
+    own = {f.name for f in fields(cls)}
+    extra = {k: v for k, v in settings.items() if k in own and v is not None}
+    return cls(size=(int(size[0]), int(size[1])), max_zoom=float(max_zoom), radius=int(radius), **extra)
 
 
 class Renderer:
@@ -527,3 +538,7 @@ class Renderer:
         if planes and yuv is not None:
             return warp_i420(yuv, correction, self.mode, **kw), True
         return warp_frame(frame.image, correction, self.mode, **kw), False
+
+
+# policies defined in their own modules register themselves on import
+from . import fit_frame as _fit_frame  # noqa: E402,F401  (the ``fit`` policy)

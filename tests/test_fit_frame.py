@@ -1,0 +1,152 @@
+"""The ``fit`` border policy: the zoom and the path chosen together, never a border.
+
+Synthetic clips with exact motions give the residual jitter each plan leaves
+(high-frequency misalignment against the ideal frames), so the trade-off the
+policy makes is measured, not assumed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from steadyframe.bench.jitter import path_jitter
+from steadyframe.bench.synth import SynthSpec, synthesize
+from steadyframe.config import build_config
+from steadyframe.engine import plan_clip
+from steadyframe.fit_frame import FitBorder, _as_adjustment
+from steadyframe.render import make_border
+from steadyframe.types import OptionError
+from steadyframe.warp import required_zoom, zoom_matrix
+
+SIZE = (320, 180)
+
+
+def _clip(jitter="handheld", intensity="high", path="static", n=150, seed=3):
+    return synthesize(SynthSpec(n_frames=n, size=SIZE, seed=seed, jitter=jitter, intensity=intensity, path=path))
+
+
+def _jitter(clip, plan) -> float:
+    shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
+    return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), clip.size)
+
+
+def _corners(W: np.ndarray) -> np.ndarray:
+    w, h = SIZE
+    pts = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float).T
+    p = W @ pts
+    return p[:, :2] / p[:, 2:]
+
+
+@pytest.mark.parametrize("zoom_cost", [0.0, 0.5, 5.0])
+@pytest.mark.parametrize("max_zoom", [1.5, 1.06])
+def test_fit_keeps_every_output_corner_inside_every_frame(zoom_cost, max_zoom):
+    clip = _clip()
+    plan = plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=zoom_cost, max_zoom=max_zoom))
+    assert np.all(required_zoom(plan.correction, SIZE) <= 1.0 + 1e-6), required_zoom(plan.correction, SIZE).max()
+    assert plan.zoom.min() >= 1.0 - 1e-9 and plan.zoom.max() <= max_zoom + 1e-9
+    # not vacuous: the smoothed path alone would show a border, and the output is still corrected
+    free = plan_clip(clip.motions(), SIZE, build_config(border="black"))
+    assert required_zoom(free.correction, SIZE).max() > 1.1
+    assert _jitter(clip, plan) < 0.9 * path_jitter(clip.jitter, SIZE)
+
+
+def test_a_higher_zoom_cost_trades_steadiness_for_field_of_view():
+    clip = _clip("handheld", "medium", "pan")
+    runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 0.5, 2.0)]
+    zooms = [p.zoom.mean() for p in runs]
+    jitters = [_jitter(clip, p) for p in runs]
+    assert zooms[0] > zooms[1] > zooms[2] >= 1.0, zooms
+    assert jitters[0] < jitters[1] < jitters[2], jitters
+
+
+def test_at_no_zoom_cost_fit_is_as_steady_as_adaptive_at_no_more_zoom():
+    clip = _clip("handheld", "medium", "pan")
+    adaptive = plan_clip(clip.motions(), SIZE, build_config())
+    fit = plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=0))
+    assert fit.zoom.mean() <= adaptive.zoom.mean() + 1e-3
+    assert _jitter(clip, fit) <= 1.05 * _jitter(clip, adaptive)
+
+
+@pytest.mark.parametrize("jitter,intensity,path,factor", [("handheld", "medium", "pan", 0.8),
+                                                          ("handheld", "high", "static", 0.9)])
+def test_under_a_binding_cap_fit_bends_the_path_more_smoothly_than_adaptive(jitter, intensity, path, factor):
+    """Both at zoom 1.1 where the path needs more: bending it smoothly leaves less jitter than easing it."""
+    clip = _clip(jitter, intensity, path)
+    adaptive = plan_clip(clip.motions(), SIZE, build_config(max_zoom=1.1))
+    fit = plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=0, max_zoom=1.1))
+    assert adaptive.zoom.max() == pytest.approx(1.1) and fit.zoom.max() <= 1.1 + 1e-9
+    assert _jitter(clip, fit) < factor * _jitter(clip, adaptive)
+
+
+def test_a_path_that_fits_is_kept_and_only_zoomed():
+    """Small corrections, no zoom cost: the output is the smoothed path's, zoomed just enough."""
+    n = 120
+    W = np.tile(np.eye(3), (n, 1, 1))
+    t = np.arange(n)
+    W[:, 0, 2] = 4.0 * np.sin(t / 9.0)
+    W[:, 1, 2] = 2.0 * np.cos(t / 13.0)
+    out, zoom = make_border("fit", SIZE, zoom_cost=0.0, radius=10).plan(W)
+    u = _as_adjustment(W, out, SIZE)
+    # at most a quarter pixel of rotation (at the corners) or shift: the path is the smoothed one
+    assert np.abs(u[:, 1]).max() * 0.5 * np.hypot(*SIZE) < 0.25
+    assert np.abs(u[:, 2:]).max() < 0.25
+    assert np.all(required_zoom(out, SIZE) <= 1.0 + 1e-6)
+    need = required_zoom(W, SIZE)
+    assert abs(zoom.max() - need.max()) < 0.005  # the least zoom that covers them
+    zoomed = np.stack([zoom_matrix(z, SIZE) @ w for z, w in zip(zoom, W)])
+    assert np.abs(_corners(out) - _corners(zoomed)).max() < 0.5
+
+
+def test_long_clips_are_solved_in_windows_without_a_seam():
+    clip = _clip("handheld", "medium", "pan", n=400, seed=5)
+    plan = plan_clip(clip.motions(), SIZE, build_config(border="black"))
+    whole = FitBorder(SIZE, radius=30, window=500).plan(plan.correction)[0]
+    windows = FitBorder(SIZE, radius=30, window=150, overlap=40).plan(plan.correction)[0]
+    assert np.abs(_corners(whole) - _corners(windows)).max() < 1.0
+    assert np.all(required_zoom(windows, SIZE) <= 1.0 + 1e-6)
+
+
+def test_a_bounded_lookahead_follows_the_plan_without_a_border():
+    clip = _clip("handheld", "medium", "pan")
+    offline = plan_clip(clip.motions(), SIZE, build_config(border="fit"))
+    streamed = plan_clip(clip.motions(), SIZE, build_config(border="fit", lookahead=90))
+    assert np.all(required_zoom(streamed.correction, SIZE) <= 1.0 + 1e-6)
+    assert np.abs(_corners(offline.correction) - _corners(streamed.correction)).max() < 1.0
+    assert not np.allclose(offline.correction, streamed.correction)  # it did run the stream
+
+
+def test_a_failed_program_gives_the_adaptive_decision(monkeypatch):
+    import steadyframe.fit_frame as ff
+
+    clip = _clip()
+    W = plan_clip(clip.motions(), SIZE, build_config(border="black")).correction
+    monkeypatch.setattr(ff, "fit_corrections", lambda *a, **k: None)
+    out, zoom = FitBorder(SIZE, radius=30).plan(W)
+    want, want_zoom = make_border("adaptive", SIZE, radius=30).plan(W)
+    assert np.abs(_corners(out) - _corners(want)).max() < 0.05
+    np.testing.assert_allclose(zoom, want_zoom, rtol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [-0.1, 101, True, "x"])
+def test_an_absurd_zoom_cost_is_refused(bad):
+    with pytest.raises(OptionError, match="zoom.cost"):
+        build_config(border="fit", zoom_cost=bad)
+
+
+def test_live_stabilizer_with_fit_keeps_its_latency_and_shows_no_border():
+    from steadyframe import Stabilizer
+
+    clip = _clip("handheld", "medium", "pan", n=80)
+    stab = Stabilizer(border="fit", lookahead=30, radius=8)
+    out = []
+    for i, img in enumerate(clip.shaky_frames()):
+        got = stab.push(img, i / 30)
+        assert len(stab._buffer) <= stab.lookahead + 1
+        out += got
+        assert len(out) >= i + 1 - stab.lookahead  # no frame waits for more than the lookahead
+    out += stab.flush()
+    assert [o.index for o in out] == list(range(80))
+    W = np.stack([o.correction for o in out])
+    assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6)
+    assert max(o.zoom for o in out) > 1.0  # the shake needed some zoom: not vacuous
