@@ -39,6 +39,12 @@ Two other tables, each instead of the comparison, on the first size:
 * ``--analysis-cost``: ``MotionAnalyzer.analyze`` alone over the decoded luma
   planes (no decoding or encoding timed), for analysis widths and point
   budgets: ms per frame and the ratio to the default within each repeat.
+* ``--cpu-budget``: CPU seconds (``getrusage``, this process and its children)
+  of the transcode, of ``stabilize(..., border="black")`` and of the default,
+  the cores they keep busy and the size of what they write; then each stage of
+  the default path on its own (decode, analysis-frame preparation, features
+  and fit, the warp, and the encoder given the decoded planes as they are or
+  shifted by a sub-pixel amount): where a two-core machine's time goes.
 """
 
 from __future__ import annotations
@@ -160,6 +166,78 @@ def analysis_cost(src, a, log) -> str:
     return C.table(["analysis", "ms/frame", "x default", "range"], rows)
 
 
+def _cpu_seconds() -> float:
+    import resource
+
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def cpu_budget(src, a, tmp: Path, log) -> str:
+    """The CPU-budget tables (see the module's docstring)."""
+    import numpy as np
+
+    from steadyframe.analysis import MotionAnalyzer
+    from steadyframe.config import build_config
+    from steadyframe.io import VideoSink, open_source, probe
+    from steadyframe.render import Renderer, make_border
+
+    runs = [("transcode", lambda d: _peers.run_transcode_ffmpeg(src, d, crf=a.crf, preset=a.preset)),
+            ("steadyframe border=black", lambda d: _ours(src, d, a.crf, a.preset, border="black")),
+            ("steadyframe", lambda d: _ours(src, d, a.crf, a.preset))]
+    wall = {n: [] for n, _ in runs}
+    cpu = {n: [] for n, _ in runs}
+    size_mb = {}
+    for rep in range(a.repeat):
+        for name, run in _rotated(runs, rep):
+            dst = tmp / f"budget-{len(wall[name])}.mp4"
+            c0, t0 = _cpu_seconds(), time.perf_counter()
+            run(dst)
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(_cpu_seconds() - c0)
+            size_mb[name] = dst.stat().st_size / 1e6
+            log(f"budget {name}: {wall[name][-1]:.2f} s wall, {cpu[name][-1]:.2f} s CPU")
+    n = probe(str(src)).frame_count or a.frames
+    ref = runs[0][0]
+    rows = [[name, C.median(wall[name]), C.median(cpu[name]), C.median(cpu[name]) / C.median(wall[name]),
+             1e3 * C.median(cpu[name]) / n, C.median([x / y for x, y in zip(cpu[name], cpu[ref])]), size_mb[name]]
+            for name, _ in runs]
+    whole = C.table(["run", "wall s", "CPU s", "cores busy", "CPU ms/frame", "CPU x transcode", "output MB"], rows, 3)
+    # each stage on its own, in this process (CPU time, with OpenCV's own threads as the run has them)
+    cfg = build_config()
+    source = open_source(str(src))
+    w, h, tb = source.width, source.height, source.time_base
+    stages = []
+
+    def stage(name, fn):
+        c0, t0 = _cpu_seconds(), time.perf_counter()
+        out = fn()
+        stages.append([name, 1e3 * (_cpu_seconds() - c0) / n, 1e3 * (time.perf_counter() - t0) / n])
+        return out
+
+    frames = stage("decode (I420 planes)", lambda: list(source.frames(planes=True)))
+    source.close()
+    analyzer = MotionAnalyzer(cfg, w, h)
+    grays = stage("prepare the analysis frame", lambda: [analyzer.prepare(f.luma) for f in frames])
+    stage("features and fit", lambda: [analyzer.analyze(None, i, f.time, gray=g)
+                                       for i, (f, g) in enumerate(zip(frames, grays))])
+    renderer = Renderer(make_border("black", (w, h)), interpolation=cfg.render.interpolation)
+    shift = np.array([[1.0, 0.0, 3.3], [0.0, 1.0, -2.1], [0.0, 0.0, 1.0]])
+    warped = stage(f"warp ({cfg.render.interpolation}, a sub-pixel shift)",
+                   lambda: [renderer.render(f, shift, planes=True)[0] for f in frames])
+
+    def encode(planes, dst):
+        with VideoSink(dst, width=w, height=h, fps=30, time_base=tb, codec="h264", crf=a.crf,
+                       preset=a.preset) as sink:
+            for f, p in zip(frames, planes):
+                sink.write_i420(p, pts=f.pts)
+
+    stage("encode the decoded planes as they are", lambda: encode([f.yuv for f in frames], tmp / "same.mp4"))
+    stage("encode the shifted planes", lambda: encode(warped, tmp / "shifted.mp4"))
+    parts = C.table(["stage", "CPU ms/frame", "wall ms/frame"], stages, 2)
+    return whole + "\n\nEach stage on its own:\n\n" + parts
+
+
 def main(argv=None) -> int:
     ap = C.parser(__name__, __doc__)
     ap.add_argument("--sizes", nargs="+", default=list(DEFAULT_SIZES), help="clip sizes (default 640x360 1280x720)")
@@ -172,6 +250,8 @@ def main(argv=None) -> int:
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--codec-threads", action="store_true", help="only the codec-threading table")
     mode.add_argument("--analysis-cost", action="store_true", help="only the analysis-cost table")
+    mode.add_argument("--cpu-budget", action="store_true",
+                      help="only the CPU-budget tables: CPU time of the transcode and of steadyframe, by stage")
     C.add_output_args(ap)
     a = ap.parse_args(argv)
     try:
@@ -180,7 +260,7 @@ def main(argv=None) -> int:
         ap.error(str(e))
     if a.frames < 30 or a.repeat < 1:
         ap.error("--frames must be at least 30 and --repeat at least 1")
-    if a.codec_threads or a.analysis_cost:
+    if a.codec_threads or a.analysis_cost or a.cpu_budget:
         from steadyframe.bench import SynthSpec
 
         log = C.Log(a.quiet)
@@ -188,8 +268,12 @@ def main(argv=None) -> int:
         spec = SynthSpec(size=size, n_frames=a.frames, path="pan", jitter="handheld", intensity="medium")
         clip = C.synth_clip(spec, log=log)
         with tempfile.TemporaryDirectory(prefix="sf-transcode-") as tmpd:
-            body = (codec_threads(clip["shaky"], a, Path(tmpd), log) if a.codec_threads
-                    else analysis_cost(clip["shaky"], a, log))
+            if a.codec_threads:
+                body = codec_threads(clip["shaky"], a, Path(tmpd), log)
+            elif a.cpu_budget:
+                body = cpu_budget(clip["shaky"], a, Path(tmpd), log)
+            else:
+                body = analysis_cost(clip["shaky"], a, log)
         report = "\n\n".join([f"Command: `{C.command(__name__, argv)}`", C.environment(),
                                f"### {size[0]}x{size[1]}, {a.frames} frames, {a.repeat} repeats", body])
         print(report)
