@@ -41,6 +41,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ._windows import solve_in_windows
 from .render import BORDERS, AdaptiveBorder, BorderPolicy, ZoomStream
 from .trajectory import centre_matrix
 
@@ -88,9 +89,9 @@ def _corner_rows(W: np.ndarray, size) -> tuple[np.ndarray, np.ndarray]:
     lo_x, hi_x, lo_y, hi_y = -0.5, w - 0.5, -0.5, h - 0.5
     sides = np.array([[1.0, 0, -lo_x], [-1.0, 0, hi_x], [0, 1.0, -lo_y], [0, -1.0, hi_y]])  # g . P >= 0
     e = np.einsum("sj,njk->nsk", sides, H)                  # (N, 4 sides, 3): g.H[:, 0], g.H[:, 1], g.H[:, 2]
+    e0, e1, e2 = e[..., 0], e[..., 1], e[..., 2]
     rows, rhs = [], []
     for dx, dy in ((-w / 2.0, -h / 2.0), (w / 2.0, -h / 2.0), (-w / 2.0, h / 2.0), (w / 2.0, h / 2.0)):
-        e0, e1, e2 = e[..., 0], e[..., 1], e[..., 2]
         coef = np.stack([e0 * dx + e1 * dy, -e0 * dy + e1 * dx, e0, e1], axis=-1)  # (N, 4, 4)
         rows.append(-coef)
         rhs.append(e2)
@@ -123,19 +124,18 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
     # unknowns z = u * D: scale and rotation in corner pixels, shifts in pixels (a well-scaled program)
     D = np.tile([L, L, 1.0, 1.0], n)
     nv = _K * n
-    pick = lambda j: sp.csr_matrix((np.ones(n), (np.arange(n), _K * np.arange(n) + j)), shape=(n, nv))
+
+    def pick(j):  # component j of every frame
+        return sp.csr_matrix((np.ones(n), (np.arange(n), _K * np.arange(n) + j)), shape=(n, nv))
+
     P = sp.csr_matrix((nv, nv))
-    for j in (1, 2, 3):                                       # rotation, shift x, shift y
-        S = pick(j)
-        for order, wgt in enumerate(DEVIATION_WEIGHTS):
-            if wgt and n > order:
-                DS = _differences(n, order) @ S
-                P = P + 2.0 * wgt * (DS.T @ DS)
-    S = pick(0)
-    for order, wgt in enumerate(BREATHING_WEIGHTS, start=1):
-        if wgt and n > order:
-            DS = _differences(n, order) @ S
-            P = P + 2.0 * wgt * (DS.T @ DS)
+    # rotation and shifts: themselves and their differences; the scale: its differences only
+    for components, weights, first in (((1, 2, 3), DEVIATION_WEIGHTS, 0), ((0,), BREATHING_WEIGHTS, 1)):
+        for j in components:
+            for order, wgt in enumerate(weights, start=first):
+                if wgt and n > order:
+                    DS = _differences(n, order) @ pick(j)
+                    P = P + 2.0 * wgt * (DS.T @ DS)
     P = (P + 1e-9 * sp.eye(nv)).tocsc()
     q = np.zeros(nv)
     # zoom 1/a ~ 2 - a about a = 1: its cost is linear in a (at 0, just enough to pick the least zoom)
@@ -223,21 +223,10 @@ class FitBorder(BorderPolicy):
 
     def plan(self, corrections: np.ndarray, weak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         W = np.asarray(corrections, dtype=np.float64).reshape(-1, 3, 3)
-        n = len(W)
-        if n == 0:
+        if len(W) == 0:
             return W, np.zeros(0)
-        u = np.zeros((n, _K))
-        start, fixed = 0, None
-        while True:
-            end = min(n, start + self.window)
-            sol = self._window(W[start:end], fixed)
-            if end == n:
-                u[start:] = sol
-                break
-            keep = end - self.overlap
-            u[start:keep] = sol[:keep - start]
-            start = keep - SEAM
-            fixed = u[start:keep]
+        u = solve_in_windows(len(W), _K, lambda a, b, fixed: self._window(W[a:b], fixed),
+                             window=self.window, overlap=self.overlap, seam=SEAM)
         return _safe(W, u, self.size, self.max_zoom)
 
     def stream(self, lookahead: int | None = None) -> ZoomStream:

@@ -223,19 +223,11 @@ def crop_constrained_path(motions: np.ndarray, size, crop: float, *, dof: str = 
     n = len(motions) + 1
     if dof not in _G:
         raise ValueError(f"unknown degrees of freedom {dof!r}")
-    k = _G[dof].shape[1]
-    p = np.zeros((n, k))
-    start, fixed = 0, None
-    while True:
-        end = min(n, start + window)
-        sol = _solve(motions[start:end - 1], size, crop, dof, fixed, weights)
-        if end == n:
-            p[start:] = sol
-            break
-        keep = end - overlap
-        p[start:keep] = sol[:keep - start]
-        start = keep - _SEAM
-        fixed = p[start:keep]
+    from .._windows import solve_in_windows
+
+    p = solve_in_windows(n, _G[dof].shape[1],
+                         lambda a, b, fixed: _solve(motions[a:b - 1], size, crop, dof, fixed, weights),
+                         window=window, overlap=overlap, seam=_SEAM)
     return update_to_correction(_to_v(p, dof), size, crop)
 
 
