@@ -35,6 +35,9 @@ def add_parsers(sub) -> None:
                    help="border policy; crop, adaptive, fit and fill work within the lookahead (default: replicate)")
     p.add_argument("--crop-ratio", type=float, metavar="R",
                    help="l1 smoother: keep this fraction of each side (default: 0.9 live)")
+    p.add_argument("--max-zoom", type=float, metavar="Z", help="largest zoom a border policy may apply (default: 1.5)")
+    p.add_argument("--zoom-cost", type=float, metavar="C",
+                   help="fit border: what the wider view is worth against steadiness (default: 0.5)")
     p.add_argument("--loop", action="store_true", help="play a file or folder again when it ends")
     p.add_argument("--fps", type=float, help="frame rate of an image folder (default: 30)")
     p.add_argument("--record", metavar="OUT", help="save the stabilized stream (.mp4/.mkv/.mov h264, .avi mjpeg)")
@@ -112,7 +115,7 @@ def _cmd_live(args) -> int:
 
             check_token(args.token)
     opts = {"channel": args.channel, "smoother": args.smoother, "radius": args.radius, "border": args.border,
-            "crop_ratio": args.crop_ratio}
+            "crop_ratio": args.crop_ratio, "max_zoom": args.max_zoom, "zoom_cost": args.zoom_cost}
     session = LiveSession(
         _source(args.source), preset=args.preset, latency_frames=args.latency_frames, record=args.record,
         max_frames=args.max_frames, duration=args.duration,
