@@ -12,6 +12,10 @@ minimise
   (so that a frame leaves the smoothed path only as much as it must, and
   slowly: the path stays as steady as the crop allows);
 * the first and second differences of its scale (no breathing);
+
+  the second differences weighed as changes over a third of the smoothing
+  radius (:func:`weights`), so that what the adjustment adds changes more
+  slowly than the shake the smoother removed;
 * ``zoom_cost`` times the zoom, ``1 / scale`` (the wider view is worth that
   much: at 0 the zoom is whatever the smoothed path needs, larger values
   trade steadiness for field of view);
@@ -45,15 +49,26 @@ from ._windows import solve_in_windows
 from .render import BORDERS, AdaptiveBorder, BorderPolicy, ZoomStream
 from .trajectory import centre_matrix
 
-__all__ = ["FitBorder", "FitStream", "fit_corrections", "DEVIATION_WEIGHTS", "BREATHING_WEIGHTS"]
+__all__ = ["FitBorder", "FitStream", "fit_corrections", "weights"]
 
 log = logging.getLogger(__name__)
 
-#: Weights of the adjustment's rotation and shift (corner pixels), of their
-#: first and of their second differences.
-DEVIATION_WEIGHTS = (0.01, 1.0, 10.0)
-#: Weights of the first and second differences of the adjustment's scale (corner pixels).
-BREATHING_WEIGHTS = (1.0, 10.0)
+#: Weight of the adjustment's rotation and shift themselves (corner pixels), against their first differences.
+SIZE_WEIGHT = 0.01
+
+
+def weights(time_scale: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Weights of the adjustment's rotation and shift (themselves, 1st and 2nd differences) and of its
+    scale (1st and 2nd differences), for changes over about ``time_scale`` frames.
+
+    The second differences weigh ``time_scale ** 2`` times the first: an
+    adjustment that changes faster than that (shake, breathing) costs more
+    than one that drifts.
+    """
+    t2 = float(time_scale) ** 2
+    return (SIZE_WEIGHT, 1.0, t2), (1.0, t2)
+
+
 #: The zoom cost used for ``zoom_cost=0``: enough to choose the least zoom among equally steady paths.
 LEAST_COST = 0.002
 #: Frames of the previous window held fixed at the start of the next (continuity of the differences).
@@ -107,11 +122,12 @@ def _differences(n: int, order: int):
     return sp.diags(coef, list(range(order + 1)), shape=(n - order, n), format="csr")
 
 
-def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost: float,
+def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost: float, time_scale: float,
                     fixed: np.ndarray | None = None) -> np.ndarray | None:
     """Adjustments ``u`` (N, 4) of one window of corrections, or None when the solver fails.
 
-    ``fixed`` (k, 4) holds the first ``k`` frames' adjustments (a seam).
+    ``time_scale`` (frames) sets the :func:`weights`; ``fixed`` (k, 4) holds
+    the first ``k`` frames' adjustments (a seam).
     """
     import scipy.sparse as sp
     import clarabel
@@ -130,9 +146,10 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
 
     P = sp.csr_matrix((nv, nv))
     # rotation and shifts: themselves and their differences; the scale: its differences only
-    for components, weights, first in (((1, 2, 3), DEVIATION_WEIGHTS, 0), ((0,), BREATHING_WEIGHTS, 1)):
+    deviation, breathing = weights(time_scale)
+    for components, wts, first in (((1, 2, 3), deviation, 0), ((0,), breathing, 1)):
         for j in components:
-            for order, wgt in enumerate(weights, start=first):
+            for order, wgt in enumerate(wts, start=first):
                 if wgt and n > order:
                     DS = _differences(n, order) @ pick(j)
                     P = P + 2.0 * wgt * (DS.T @ DS)
@@ -200,7 +217,7 @@ class FitBorder(BorderPolicy):
     :mod:`steadyframe.fit_frame`.
     """
 
-    zoom_cost: float = 0.5
+    zoom_cost: float = 1.0
     window: int = 300
     overlap: int = 60
 
@@ -208,12 +225,18 @@ class FitBorder(BorderPolicy):
     warp_mode: ClassVar[str] = "replicate"  # a safety net against sub-pixel slivers
 
     @property
+    def time_scale(self) -> float:
+        """Frames over which the adjustment may change freely: a third of the smoothing radius."""
+        return max(1.0, self.radius / 3.0)
+
+    @property
     def lag(self) -> int:  # type: ignore[override]
         """Future corrections the stream waits for when it may (twice the radius); the plan looks a window ahead."""
         return 2 * max(1, self.radius)
 
     def _window(self, W: np.ndarray, fixed: np.ndarray | None) -> np.ndarray:
-        u = fit_corrections(W, self.size, max_zoom=self.max_zoom, zoom_cost=self.zoom_cost, fixed=fixed)
+        u = fit_corrections(W, self.size, max_zoom=self.max_zoom, zoom_cost=self.zoom_cost,
+                            time_scale=self.time_scale, fixed=fixed)
         if u is None:  # the adaptive policy's decision for these frames: never a border
             adapted, zoom = AdaptiveBorder(self.size, max_zoom=self.max_zoom, radius=self.radius).plan(W)
             u = _as_adjustment(W, adapted, self.size)
