@@ -13,8 +13,8 @@ Stabilizers, each run as one command whose wall time gives its fps:
   flat options (``border=crop``, ``smoother=gaussian,radius=30``, any option
   ``steadyframe stabilize`` takes).  Each runs ``steadyframe.stabilize(src,
   dst, **options)`` in a fresh interpreter (imports included in the time).
-  Default list: the defaults, then ``border=fill`` and ``border=crop`` where
-  those border policies exist.
+  Default list: the defaults, then ``border=fit``, ``border=fill`` and
+  ``border=crop`` where those border policies exist.
 * vid.stab through FFmpeg, once per item of ``--vidstab`` (``;``-separated
   ``vidstabtransform`` options, default ``optzoom=1;optzoom=2``):
   ``vidstabdetect`` at vid.stab's defaults (``--vidstab-detect`` to change),
@@ -715,7 +715,7 @@ def main(argv=None) -> int:
                     help="smoke run: 2 synthetic clips, 1 real clip, 120 frames")
     ap.add_argument("--configs", default=None, metavar="CONF;CONF",
                     help="steadyframe configurations: ';'-separated, each 'default' or opt=val[,opt=val] "
-                         "(default: default, then border=fill and border=crop where they exist)")
+                         "(default: default, then border=fit, border=fill and border=crop where they exist)")
     ap.add_argument("--vidstab", default=VIDSTAB, metavar="OPTS;OPTS",
                     help=f"vidstabtransform options per vid.stab run, ';'-separated (default {VIDSTAB!r}; "
                          "crop=black unless given; empty: no vid.stab)")
