@@ -116,8 +116,6 @@ def _rotated(items, rep):
 
 def codec_threads(src, a, tmp: Path, log) -> str:
     """The codec-threading table (see the module's docstring)."""
-    import resource
-
     import steadyframe.io._sources as sources
     import steadyframe.io._writer as writer
 
@@ -129,10 +127,9 @@ def codec_threads(src, a, tmp: Path, log) -> str:
         for rep in range(a.repeat):
             for name, dec, enc in _rotated(THREAD_SETTINGS, rep):
                 sources.DECODER_THREADS, writer.ENCODER_THREADS = dec, enc
-                r0 = resource.getrusage(resource.RUSAGE_SELF)
+                c0 = _cpu_seconds()
                 wall[name].append(_ours(src, tmp / "threads.mp4", a.crf, a.preset, border="black"))
-                r1 = resource.getrusage(resource.RUSAGE_SELF)
-                cpu[name].append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+                cpu[name].append(_cpu_seconds() - c0)
                 log(f"threads {name}: {wall[name][-1]:.2f} s")
     finally:
         sources.DECODER_THREADS, writer.ENCODER_THREADS = keep
