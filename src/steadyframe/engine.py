@@ -154,8 +154,9 @@ def file_lookahead(cfg: Config) -> int | None:
     return la
 
 
-def _border_of(cfg: Config) -> BorderPolicy:
-    return make_border(cfg.render.border, (2, 2), max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius),
+def _border_of(cfg: Config, size: tuple[int, int] = (2, 2)) -> BorderPolicy:
+    """The border policy ``cfg`` names, with its settings, for ``size`` frames."""
+    return make_border(cfg.render.border, size, max_zoom=cfg.render.max_zoom, radius=max(1, cfg.smooth.radius),
                        zoom_cost=cfg.render.zoom_cost)
 
 
@@ -221,8 +222,7 @@ class PathFollower:
         self._clamp = dict(max_shift=ms / diag if ms > 1 else ms, max_angle_deg=cfg.smooth.max_angle)
         self._extra = zoom_matrix(1.0 + cfg.render.extra_zoom / 100.0, self.size) if cfg.render.extra_zoom else None
         self.smoother = make_smoother(cfg.smooth)
-        self.border: BorderPolicy = make_border(cfg.render.border, self.size, max_zoom=cfg.render.max_zoom,
-                                                radius=max(1, cfg.smooth.radius), zoom_cost=cfg.render.zoom_cost)
+        self.border: BorderPolicy = _border_of(cfg, self.size)
         self._plans = bool(getattr(self.smoother, "plans_corrections", False))
         # a border policy that fits the path into its crop gets a lightly smoothed path beside it
         self._weak = weak_smoother(cfg, self.smoother, self.border)

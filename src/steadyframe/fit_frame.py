@@ -238,7 +238,7 @@ class FitBorder(BorderPolicy):
         u = fit_corrections(W, self.size, max_zoom=self.max_zoom, zoom_cost=self.zoom_cost,
                             time_scale=self.time_scale, fixed=fixed)
         if u is None:  # the adaptive policy's decision for these frames: never a border
-            adapted, zoom = AdaptiveBorder(self.size, max_zoom=self.max_zoom, radius=self.radius).plan(W)
+            adapted, _ = AdaptiveBorder(self.size, max_zoom=self.max_zoom, radius=self.radius).plan(W)
             u = _as_adjustment(W, adapted, self.size)
             if fixed is not None:
                 u[:len(fixed)] = fixed[:len(u)]
