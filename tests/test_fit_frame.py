@@ -14,7 +14,7 @@ from steadyframe.bench.jitter import path_jitter
 from steadyframe.bench.synth import SynthSpec, synthesize
 from steadyframe.config import build_config
 from steadyframe.engine import plan_clip
-from steadyframe.fit_frame import FitBorder, _as_adjustment
+from steadyframe.fit_frame import FitBorder, _as_adjustment, shake
 from steadyframe.render import make_border
 from steadyframe.types import OptionError
 from steadyframe.warp import required_zoom, zoom_matrix
@@ -26,9 +26,12 @@ def _clip(jitter="handheld", intensity="high", path="static", n=150, seed=3):
     return synthesize(SynthSpec(n_frames=n, size=SIZE, seed=seed, jitter=jitter, intensity=intensity, path=path))
 
 
+def _shake(clip) -> np.ndarray:
+    return np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
+
+
 def _jitter(clip, plan) -> float:
-    shake = np.einsum("nij,njk->nik", clip.shaky_path, np.linalg.inv(clip.ideal_path))
-    return path_jitter(np.einsum("nij,njk->nik", plan.correction, shake), clip.size)
+    return path_jitter(np.einsum("nij,njk->nik", plan.correction, _shake(clip)), clip.size)
 
 
 def _corners(W: np.ndarray) -> np.ndarray:
@@ -79,14 +82,17 @@ def test_under_a_binding_cap_fit_bends_the_path_more_smoothly_than_adaptive(jitt
     assert _jitter(clip, fit) < factor * _jitter(clip, adaptive)
 
 
-def test_a_path_that_fits_is_kept_and_only_zoomed():
-    """Small corrections, no zoom cost: the output is the smoothed path's, zoomed just enough."""
-    n = 120
+def _shifts(n, fx, fy):
     W = np.tile(np.eye(3), (n, 1, 1))
-    t = np.arange(n)
-    W[:, 0, 2] = 4.0 * np.sin(t / 9.0)
-    W[:, 1, 2] = 2.0 * np.cos(t / 13.0)
-    out, zoom = make_border("fit", SIZE, zoom_cost=0.0, radius=10).plan(W)
+    t = np.arange(n, dtype=float)
+    W[:, 0, 2], W[:, 1, 2] = fx(t), fy(t)
+    return W
+
+
+def test_a_path_that_fits_is_kept_and_only_zoomed():
+    """Corrections that are shake at the smoother's time scale, no zoom cost: the smoothed path, zoomed just enough."""
+    W = _shifts(120, lambda t: 4.0 * np.sin(t / 2.0), lambda t: 2.0 * np.cos(t / 3.0))
+    out, zoom = make_border("fit", SIZE, zoom_cost=0.0, radius=30).plan(W)
     u = _as_adjustment(W, out, SIZE)
     # at most a quarter pixel of rotation (at the corners) or shift: the path is the smoothed one
     assert np.abs(u[:, 1]).max() * 0.5 * np.hypot(*SIZE) < 0.25
@@ -98,13 +104,40 @@ def test_a_path_that_fits_is_kept_and_only_zoomed():
     assert np.abs(_corners(out) - _corners(zoomed)).max() < 0.5
 
 
+def test_corrections_slower_than_the_smoother_are_given_back_for_less_zoom_without_shake():
+    """A slow drift is camera motion, not shake: following it saves zoom and adds no shake; shake is kept out."""
+    fast = _shifts(150, lambda t: 4.0 * np.sin(t / 2.0), lambda t: 2.0 * np.cos(t / 3.0))
+    slow = _shifts(150, lambda t: 4.0 * np.sin(t / 40.0), lambda t: 2.0 * np.cos(t / 50.0))
+    policy = make_border("fit", SIZE, zoom_cost=0.1, radius=30)
+    for W in (fast, slow):
+        assert required_zoom(W, SIZE).max() == pytest.approx(1.0256, abs=1e-3)  # the same need
+    out_fast, zoom_fast = policy.plan(fast)
+    out_slow, zoom_slow = policy.plan(slow)
+    assert zoom_fast.max() > 1.024  # measured 1.0253: the shake stays corrected
+    assert zoom_slow.max() < 1.005  # measured 1.0006
+    u = _as_adjustment(slow, out_slow, SIZE)
+    assert np.abs(u[:, 2:]).max() > 3.0  # it followed the drift (4 px) ...
+    added = shake(u[:, 2:], policy.time_scale)
+    assert np.sqrt(np.mean(added ** 2)) < 0.1  # ... slowly: it adds no shake at the smoother's time scale (0.04)
+    assert np.all(required_zoom(out_slow, SIZE) <= 1.0 + 1e-6)
+
+
 def test_long_clips_are_solved_in_windows_without_a_seam():
     clip = _clip("handheld", "medium", "pan", n=400, seed=5)
     plan = plan_clip(clip.motions(), SIZE, build_config(border="black"))
-    whole = FitBorder(SIZE, radius=30, window=500).plan(plan.correction)[0]
-    windows = FitBorder(SIZE, radius=30, window=150, overlap=40).plan(plan.correction)[0]
-    assert np.abs(_corners(whole) - _corners(windows)).max() < 1.0
+    whole, whole_zoom = FitBorder(SIZE, radius=30, window=500).plan(plan.correction)
+    windows, windows_zoom = FitBorder(SIZE, radius=30, window=150, overlap=40).plan(plan.correction)
     assert np.all(required_zoom(windows, SIZE) <= 1.0 + 1e-6)
+    # the same path to within a slow drift (a window's end cannot see what comes after it: 1.4 px at most) ...
+    diff = (_corners(whole) - _corners(windows)).reshape(len(whole), -1)
+    assert np.abs(diff).max() < 2.0
+    # ... that never jumps at a seam (measured 0.06 px from one frame to the next) ...
+    assert np.abs(np.diff(diff, axis=0)).max() < 0.2
+    # ... as steady, at the same zoom
+    jw = path_jitter(np.einsum("nij,njk->nik", whole, _shake(clip)), SIZE)
+    jn = path_jitter(np.einsum("nij,njk->nik", windows, _shake(clip)), SIZE)
+    assert jn <= 1.03 * jw
+    assert abs(windows_zoom.mean() - whole_zoom.mean()) < 0.003
 
 
 def test_a_bounded_lookahead_follows_the_plan_without_a_border():
@@ -112,7 +145,11 @@ def test_a_bounded_lookahead_follows_the_plan_without_a_border():
     offline = plan_clip(clip.motions(), SIZE, build_config(border="fit"))
     streamed = plan_clip(clip.motions(), SIZE, build_config(border="fit", lookahead=90))
     assert np.all(required_zoom(streamed.correction, SIZE) <= 1.0 + 1e-6)
-    assert np.abs(_corners(offline.correction) - _corners(streamed.correction)).max() < 1.0
+    # as steady, at the same zoom, and close to it frame by frame (a slow drift the lookahead cannot see
+    # coming is followed a little later: measured 1.1 px at the corners at most)
+    assert _jitter(clip, streamed) <= 1.05 * _jitter(clip, offline)
+    assert abs(streamed.zoom.mean() - offline.zoom.mean()) < 0.005
+    assert np.abs(_corners(offline.correction) - _corners(streamed.correction)).max() < 2.0
     assert not np.allclose(offline.correction, streamed.correction)  # it did run the stream
 
 

@@ -326,7 +326,7 @@ class RenderConfig:
 
     border: str = "adaptive"
     max_zoom: float = 1.5
-    zoom_cost: float = 1.0
+    zoom_cost: float = 4.0
     extra_zoom: float = 0.0
     interpolation: str = "cubic"
     codec: str = "h264"

@@ -8,28 +8,35 @@ correction ``W_t``: the output samples the input through ``W_t^-1 U_t``.
 One quadratic program over a window of frames chooses every ``U_t`` to
 minimise
 
-* the adjustment's rotation and shift, their first and second differences
-  (so that a frame leaves the smoothed path only as much as it must, and
-  slowly: the path stays as steady as the crop allows);
-* the first and second differences of its scale (no breathing);
-
-  the second differences weighed as changes over a third of the smoothing
-  radius (:func:`weights`), so that what the adjustment adds changes more
-  slowly than the shake the smoother removed;
-* ``zoom_cost`` times the zoom, ``1 / scale`` (the wider view is worth that
-  much: at 0 the zoom is whatever the smoothed path needs, larger values
-  trade steadiness for field of view);
+* the shake the adjustment adds: each of its parameters (scale, rotation,
+  shift) minus a slow trend, the Hodrick-Prescott trend whose cut-off is
+  that of the smoother's own Gaussian (half the smoothing radius,
+  :func:`shake`), squared, in percent of the frame's half-diagonal.  What
+  changes more slowly than that is camera motion, not shake, and costs
+  (almost) nothing: a frame may drift slowly away from the smoothed path, or
+  zoom in and out slowly, where that saves zoom, but it may not wobble or
+  breathe;
+* its second differences (:data:`JUMP_WEIGHT`), so that what it adds never
+  jumps from one frame to the next;
+* a little of the rotation and shift themselves (so that the frame leaves the
+  smoothed path only where something asks for it);
+* ``zoom_cost`` times the zoom in percent (the wider view is worth that much:
+  at 0 the least zoom that adds no shake, larger values trade steadiness for
+  field of view);
 
 subject to the four corners of the output, mapped into the input frame,
 staying inside it (exact for affine and perspective corrections), the zoom
 between 1 and ``max_zoom``.  Where the smoothed path already fits at little
 zoom it is kept; where it would need more, the program weighs a larger zoom
-against bending the path, the way the crop-constrained camera paths of
-Grundmann, Kwatra and Essa, "Auto-directed video stabilization with robust L1
-optimal camera paths" (CVPR 2011), let the crop shape the path, here with
-quadratic terms so that the bends are smooth rather than kinked.
+against bending the path (slowly first: that is free), the way the
+crop-constrained camera paths of Grundmann, Kwatra and Essa, "Auto-directed
+video stabilization with robust L1 optimal camera paths" (CVPR 2011), let
+the crop shape the path, here with quadratic terms so that the bends are
+smooth rather than kinked.  Every term is in units of the frame's size, so a
+clip gets the same trade at any resolution.
 
-Clarabel (an interior-point solver) solves each program.  Long clips are
+The trends are unknowns of the program beside the adjustments, which keeps
+it banded: Clarabel (an interior-point solver) solves each one.  Long clips are
 solved in overlapping windows, each after the first starting from the last
 frames of the previous one held fixed; a bounded lookahead runs the same
 program in the model-predictive form (solve the frames known so far, commit
@@ -49,29 +56,55 @@ from ._windows import solve_in_windows
 from .render import BORDERS, AdaptiveBorder, BorderPolicy, ZoomStream
 from .trajectory import centre_matrix
 
-__all__ = ["FitBorder", "FitStream", "fit_corrections", "weights"]
+__all__ = ["FitBorder", "FitStream", "fit_corrections", "shake", "trend_weight"]
 
 log = logging.getLogger(__name__)
 
-#: Weight of the adjustment's rotation and shift themselves (corner pixels), against their first differences.
+#: Weight of the adjustment's rotation and shift themselves (percent of the half-diagonal, squared), against
+#: the shake it adds: a tie-breaker that keeps it from wandering where nothing asks for it.
 SIZE_WEIGHT = 0.01
+#: Weight of the adjustment's second differences (its frame-to-frame jumps), against its shake.
+JUMP_WEIGHT = 1000.0
 
 
-def weights(time_scale: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Weights of the adjustment's rotation and shift (themselves, 1st and 2nd differences) and of its
-    scale (1st and 2nd differences), for changes over about ``time_scale`` frames.
+def trend_weight(time_scale: float) -> float:
+    """Weight ``lam`` of the trend's second differences for a cut-off like a Gaussian of sigma ``time_scale``.
 
-    The second differences weigh ``time_scale ** 2`` times the first: an
-    adjustment that changes faster than that (shake, breathing) costs more
-    than one that drifts.
+    The trend minimising ``|x - s|^2 + lam |D2 s|^2`` (Hodrick and Prescott's
+    filter) passes half of a frequency ``w`` where ``lam w^4 = 1``; a Gaussian
+    of sigma ``t`` passes half at ``w = sqrt(2 ln 2) / t``.
     """
-    t2 = float(time_scale) ** 2
-    return (SIZE_WEIGHT, 1.0, t2), (1.0, t2)
+    return (max(float(time_scale), 1e-3) / np.sqrt(2.0 * np.log(2.0))) ** 4
+
+
+def shake(x, time_scale: float) -> np.ndarray:
+    """The shake in signal(s) ``x`` (N, ...) along axis 0: ``x`` minus its slow part at ``time_scale`` frames.
+
+    The slow part is the Hodrick-Prescott trend of :func:`trend_weight`; a
+    constant or a straight line is all slow, a wobble of a few frames nearly
+    all shake.
+
+    >>> t = np.arange(60.0)
+    >>> bool(np.allclose(shake(3.0 + 0.5 * t, 8.0), 0.0, atol=1e-9))
+    True
+    >>> bool(np.abs(shake(np.sin(t), 8.0)).mean() > 0.6)     # period 6 frames
+    True
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    if n < 3:
+        return np.zeros_like(x)
+    D2 = _differences(n, 2)
+    trend = spsolve((sp.eye(n) + trend_weight(time_scale) * (D2.T @ D2)).tocsc(), x.reshape(n, -1))
+    return x - np.asarray(trend).reshape(x.shape)
 
 
 #: The zoom cost used for ``zoom_cost=0``: enough to choose the least zoom among equally steady paths.
 LEAST_COST = 0.002
-#: Frames of the previous window held fixed at the start of the next (continuity of the differences).
+#: Fewest frames of the previous window held fixed at the start of the next (continuity).
 SEAM = 3
 #: Fewest future frames the model-predictive stream works with.
 MIN_LOOKAHEAD = 8
@@ -126,7 +159,8 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
                     fixed: np.ndarray | None = None) -> np.ndarray | None:
     """Adjustments ``u`` (N, 4) of one window of corrections, or None when the solver fails.
 
-    ``time_scale`` (frames) sets the :func:`weights`; ``fixed`` (k, 4) holds
+    ``time_scale`` (frames) says what counts as slow (:func:`shake`);
+    ``fixed`` (k, 4) holds
     the first ``k`` frames' adjustments (a seam).
     """
     import scipy.sparse as sp
@@ -139,26 +173,34 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
     L = 0.5 * float(np.hypot(*size))
     # unknowns z = u * D: scale and rotation in corner pixels, shifts in pixels (a well-scaled program)
     D = np.tile([L, L, 1.0, 1.0], n)
-    nv = _K * n
+    nv = 2 * _K * n  # the adjustments, then their trends
+    pct = 100.0 / L  # pixels at the frame corners -> percent of the half-diagonal: the same trade at every size
 
-    def pick(j):  # component j of every frame
-        return sp.csr_matrix((np.ones(n), (np.arange(n), _K * np.arange(n) + j)), shape=(n, nv))
+    def pick(j):  # component j of every frame (j >= 4: the trend of component j - 4)
+        base, j = divmod(j, _K)
+        return sp.csr_matrix((np.ones(n), (np.arange(n), base * _K * n + _K * np.arange(n) + j)), shape=(n, nv))
 
+    # the shake the adjustment adds: each component z_j against a slow trend t_j (unknowns 4n..8n, the
+    # Hodrick-Prescott trend at the smoother's time scale), its frame-to-frame jumps, a little of its size
+    lam = trend_weight(time_scale)
     P = sp.csr_matrix((nv, nv))
-    # rotation and shifts: themselves and their differences; the scale: its differences only
-    deviation, breathing = weights(time_scale)
-    for components, wts, first in (((1, 2, 3), deviation, 0), ((0,), breathing, 1)):
-        for j in components:
-            for order, wgt in enumerate(wts, start=first):
-                if wgt and n > order:
-                    DS = _differences(n, order) @ pick(j)
-                    P = P + 2.0 * wgt * (DS.T @ DS)
+    D2 = _differences(n, 2) if n > 2 else None
+    for j in range(_K):
+        shake_j = pick(j) - pick(_K + j)
+        P = P + 2.0 * pct ** 2 * (shake_j.T @ shake_j)
+        if D2 is not None:
+            for wgt, sel in ((lam, pick(_K + j)), (JUMP_WEIGHT, pick(j))):
+                DS = D2 @ sel
+                P = P + 2.0 * wgt * pct ** 2 * (DS.T @ DS)
+        if j:
+            P = P + 2.0 * SIZE_WEIGHT * pct ** 2 * (pick(j).T @ pick(j))
     P = (P + 1e-9 * sp.eye(nv)).tocsc()
     q = np.zeros(nv)
-    # zoom 1/a ~ 2 - a about a = 1: its cost is linear in a (at 0, just enough to pick the least zoom)
-    q[0::_K] = -max(float(zoom_cost), LEAST_COST)
+    # zoom 1/a ~ 2 - a about a = 1, in percent: its cost is linear in a (at 0, just enough to pick the least zoom)
+    q[0:_K * n:_K] = -max(float(zoom_cost), LEAST_COST) * pct
     G, h = _corner_rows(W, size)
-    A_in = [sp.block_diag(list(G / D.reshape(n, 1, _K)), format="csr")]
+    corners = sp.block_diag(list(G / D.reshape(n, 1, _K)), format="csr")
+    A_in = [sp.hstack([corners, sp.csr_matrix((corners.shape[0], nv - _K * n))], format="csr")]
     b_in = [h.reshape(-1)]
     a_rows, b_rows = pick(0), pick(1)
     A_in += [a_rows, -a_rows, b_rows, -b_rows]
@@ -176,13 +218,18 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
     cones.append(clarabel.NonnegativeConeT(A_ineq.shape[0]))
     A = sp.vstack(blocks, format="csc")
     b = np.concatenate(rhs)
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    solution = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, A, b, cones, settings).solve()
-    if solution.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+    P = sp.triu(P, format="csc")
+    for equilibrate in (False, True):  # the program is well scaled; the solver's own scaling can stall it
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.equilibrate_enable = equilibrate
+        solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+        if solution.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+            break
+    else:
         log.warning("fit border: the program over %d frames ended %s", n, solution.status)
         return None
-    u = np.asarray(solution.x, dtype=np.float64).reshape(n, _K) / D.reshape(n, _K)
+    u = np.asarray(solution.x, dtype=np.float64)[:_K * n].reshape(n, _K) / D.reshape(n, _K)
     u[:, 0] = np.clip(u[:, 0], 1.0 / max_zoom, 1.0)
     return u
 
@@ -217,7 +264,7 @@ class FitBorder(BorderPolicy):
     :mod:`steadyframe.fit_frame`.
     """
 
-    zoom_cost: float = 1.0
+    zoom_cost: float = 4.0
     window: int = 300
     overlap: int = 60
 
@@ -226,8 +273,14 @@ class FitBorder(BorderPolicy):
 
     @property
     def time_scale(self) -> float:
-        """Frames over which the adjustment may change freely: a third of the smoothing radius."""
-        return max(1.0, self.radius / 3.0)
+        """Sigma (frames) of what counts as slow in the adjustment: the smoother's own, half its radius."""
+        return max(1.0, self.radius / 2.0)
+
+    @property
+    def seam(self) -> int:
+        """Frames of the previous window (or of the frames already committed) held fixed at the start of the next
+        program: the reach of the slow part that the shake is measured against."""
+        return max(SEAM, int(np.ceil(self.time_scale)))
 
     @property
     def lag(self) -> int:  # type: ignore[override]
@@ -249,7 +302,7 @@ class FitBorder(BorderPolicy):
         if len(W) == 0:
             return W, np.zeros(0)
         u = solve_in_windows(len(W), _K, lambda a, b, fixed: self._window(W[a:b], fixed),
-                             window=self.window, overlap=self.overlap, seam=SEAM)
+                             window=self.window, overlap=self.overlap, seam=self.seam)
         return _safe(W, u, self.size, self.max_zoom)
 
     def stream(self, lookahead: int | None = None) -> ZoomStream:
@@ -315,7 +368,7 @@ class FitStream(ZoomStream):
         out, zoom = _safe(W[first:last], u[first:last], self._p.size, self._p.max_zoom)
         self._ready.extend(zip(out, (float(z) for z in zoom)))
         self._committed = self._base + last
-        seam = max(0, last - SEAM)
+        seam = max(0, last - self._p.seam)
         self._fixed = u[seam:last]
         for _ in range(seam):
             self._W.popleft()
