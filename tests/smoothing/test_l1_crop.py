@@ -7,7 +7,7 @@ import pytest
 
 from steadyframe.config import build_config
 from steadyframe.engine import plan_clip
-from steadyframe.smoothing.l1_crop import CropPathStream, crop_constrained_path
+from steadyframe.smoothing.l1_crop import PAPER_WEIGHTS, CropPathStream, crop_constrained_path
 from steadyframe.warp import required_zoom, zoom_matrix
 
 SIZE = (320, 180)
@@ -69,11 +69,28 @@ def test_model_predictive_stream_keeps_the_window_inside_with_its_latency():
 def test_a_steady_pan_comes_out_as_a_steady_pan():
     m = _motions(100, pan=2.0, amp=0.0, rot=0.0)
     m[:, :2, 2] = [2.0, 0.0]  # exactly 2 px/frame, nothing else
+    m[:, :2, :2] = np.eye(2)
     W = crop_constrained_path(m, SIZE, 0.9, window=100)
     v = np.diff(_output_centre_track(W, m), axis=0)
-    # constant velocity inside (it may spend the crop margin to pan a little slower than the camera)
-    assert np.abs(v[5:-5] - np.median(v, axis=0)).max() < 0.02
-    assert 1.5 < np.median(v[:, 0]) <= 2.0 + 1e-6
+    # the camera's own velocity, at the output's zoom, on every frame
+    np.testing.assert_allclose(v, np.tile([2.0 / 0.9, 0.0], (len(v), 1)), atol=1e-6)
+
+
+def test_a_slowly_turning_camera_is_followed_not_held_still():
+    """Camera motion slower than the smoother's radius is intended: the window follows it (no kinks)."""
+    m = _motions(150, pan=0.0, amp=0.0, rot=0.0)
+    t = np.arange(1, 150)
+    m[:, :2, 2] = np.stack([1.5 * np.sin(t / 25.0), 0.0 * t], axis=1)  # a slow sway, 0.9 px/frame at most
+    m[:, :2, :2] = np.eye(2)
+    raw = _output_centre_track(np.tile(zoom_matrix(1 / 0.85, SIZE), (150, 1, 1)), m)   # sways 88 px
+    W = crop_constrained_path(m, SIZE, 0.85, window=150)
+    track = _output_centre_track(W, m)
+    # the output sways as the camera does, within what the Gaussian path takes off such a sway (measured 5.9 px) ...
+    assert np.abs(track - raw).max() < 10.0
+    assert np.abs(np.diff(track, 2, axis=0)).max() <= np.abs(np.diff(raw, 2, axis=0)).max()  # ... and no harder
+    # the paper's weights hold the view still as long as the crop allows (measured 27.6 px off)
+    held = _output_centre_track(crop_constrained_path(m, SIZE, 0.85, window=150, weights=PAPER_WEIGHTS), m)
+    assert np.abs(held - raw).max() > 20.0
 
 
 def test_engine_runs_l1_with_a_fixed_or_automatic_crop_offline_and_live():

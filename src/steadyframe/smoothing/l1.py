@@ -29,11 +29,12 @@ class L1Smoother(Smoother):
     """Smoothest path (L1 of its first three derivatives) that keeps the crop window inside every frame.
 
     ``radius`` sets the automatic crop (see
-    :func:`steadyframe.engine.auto_crop`); the path itself has no radius.
+    :func:`steadyframe.engine.auto_crop`) and the Gaussian path whose
+    centre the crop is pulled towards among equally smooth paths.
     """
 
-    window: int = 60
-    overlap: int = 20
+    window: int = 240
+    overlap: int = 60
 
     name: ClassVar[str] = "l1"
     #: Plans corrections from motions (``corrections``/``correction_stream``), not a parameter path.
@@ -51,11 +52,12 @@ class L1Smoother(Smoother):
 
     def corrections(self, motions: np.ndarray, size, *, crop: float, dof: str) -> np.ndarray:
         """Corrections (N, 3, 3), zoom by ``1 / crop`` included, for the whole clip's motions (N-1, 3, 3)."""
-        return crop_constrained_path(motions, size, crop, dof=dof, window=self.window, overlap=self.overlap)
+        return crop_constrained_path(motions, size, crop, dof=dof, window=self.window, overlap=self.overlap,
+                                     reference_radius=self.radius)
 
     def correction_stream(self, size, *, crop: float, dof: str, lookahead: int) -> CropPathStream:
         """The same path frame by frame with ``lookahead`` future frames (model-predictive)."""
-        return CropPathStream(size, crop, dof=dof, lookahead=lookahead)
+        return CropPathStream(size, crop, dof=dof, lookahead=lookahead, reference_radius=self.radius)
 
     def _smooth(self, path):
         raise OptionError("the l1 path plans corrections under the crop constraint: run it through "

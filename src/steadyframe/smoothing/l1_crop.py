@@ -11,17 +11,24 @@ window of frames minimises::
 
 with ``R_t = M_t B_t - B_t+1`` (``M_t`` the motion from frame ``t`` to
 ``t+1``: ``R_t = 0`` is an output that does not move between the two
-frames), the paper's weights ``10, 1, 100`` (static segments, constant
-velocity, smooth transitions), subject to
+frames), subject to
 
 * the four corners of the crop window, moved by ``B_t``, inside the frame
   (a soft constraint with a steep penalty, so a frame that cannot be covered
   costs border rather than failure);
-* proximity limits on ``B_t``'s zoom, rotation and (affine) skew.
+* proximity limits on ``B_t``'s rotation and (affine) skew; its scale is
+  held at 1, so the output is zoomed by exactly ``1 / crop``.
 
+The weights are ``0, 0.1, 10`` (:data:`WEIGHTS`), not the paper's ``10, 1,
+100`` (:data:`PAPER_WEIGHTS`): the paper's first term prefers a camera that
+stands still, which on a pan or a turn puts kinks into the path where each
+still stretch starts and ends (five to ten times the residual jitter of the
+weights used here on synthetic pans, measured against the ideal frames).
 Linear parts are weighted by the frame's half-diagonal so that every term is
-in pixels at the frame corners.  A tiny pull of the crop centre towards the
-frame centre breaks the program's ties.  SciPy's HiGHS solves it.
+in pixels at the frame corners.  A small pull of the window towards where
+a Gaussian-smoothed path (of the smoother's radius) would put it chooses,
+among the many paths that are equally smooth in the L1 sense, the one that
+follows the camera's intended motion (and keeps the horizon where it was).  SciPy's HiGHS solves it.
 
 Long clips are solved in overlapping windows; each window after the first
 keeps the previous window's last three frames fixed, so the derivatives stay
@@ -37,16 +44,18 @@ from collections import deque
 
 import numpy as np
 
-__all__ = ["WEIGHTS", "crop_constrained_path", "CropPathStream", "update_to_correction", "DOF"]
+__all__ = ["WEIGHTS", "PAPER_WEIGHTS", "crop_constrained_path", "reference_updates", "CropPathStream", "update_to_correction", "DOF"]
 
 log = logging.getLogger(__name__)
 
-#: The paper's weights of the first, second and third derivative terms.
-WEIGHTS = (10.0, 1.0, 100.0)
+#: Weights of the first, second and third derivative terms (see the module's text).
+WEIGHTS = (0.0, 0.1, 10.0)
+#: The paper's weights: still stretches preferred.
+PAPER_WEIGHTS = (10.0, 1.0, 100.0)
 #: Penalty per pixel that a crop corner leaves the frame.
 _OUTSIDE = 1000.0
-#: Weight of the tie-breaking pull of the crop centre to the frame centre (per pixel).
-_CENTRE = 0.01
+#: Weight of the pull of the window towards the Gaussian-smoothed path's (per pixel at the corners).
+_PULL = 0.03
 #: Frames fixed at the start of a window after the first (continuity of D1..D3).
 _SEAM = 3
 
@@ -102,8 +111,13 @@ def update_to_correction(v: np.ndarray, size, crop: float) -> np.ndarray:
 
 
 def _solve(motions: np.ndarray, size, crop: float, dof: str, fixed: np.ndarray | None,
-           weights=WEIGHTS, max_zoom_change: float = 0.02, max_angle: float = np.deg2rad(8.0)) -> np.ndarray:
-    """Update parameters v (n, 6) of one window of n = len(motions) + 1 frames."""
+           weights=WEIGHTS, reference: np.ndarray | None = None, max_zoom_change: float = 0.0,
+           max_angle: float = np.deg2rad(8.0)) -> np.ndarray:
+    """Update parameters v (n, 6) of one window of n = len(motions) + 1 frames.
+
+    ``reference`` (n, 6): the update transforms the window is pulled towards
+    (entries as ``v``; None: the centred, upright window).
+    """
     import scipy.sparse as sp  # imported here: scipy.optimize is slow to import
     from scipy.optimize import linprog
 
@@ -153,11 +167,15 @@ def _solve(motions: np.ndarray, size, crop: float, dof: str, fixed: np.ndarray |
     Q = sp.kron(sp.eye(n), sel @ G, format="csr")
     q0 = np.tile(sel @ off, n)
     qlim = np.tile(lim1, n)
-    # centre pull: the crop centre's position (translation entries v2, v5)
-    P = sp.kron(sp.eye(n), G[[2, 5]], format="csr")
+    # pull of the window (all six entries of B, linear ones at the corners) towards the reference
+    Wd = np.diag(Wt)
+    P = sp.kron(sp.eye(n), Wd @ G, format="csr")
+    ref_v = np.tile(np.array([1.0, 0, 0, 0, 1.0, 0]), (n, 1)) if reference is None else \
+        np.asarray(reference, dtype=np.float64).reshape(n, 6)
+    target = ((off[None, :] - ref_v) @ Wd).reshape(-1)
     # Equality form (faster with HiGHS than two-sided slacks): D p + c = u - v, u, v >= 0, cost w (u + v).
     # Variables: p (k n) | u, v per residual block | centre u, v (2 n each) | crop slack (8 n).
-    eq_blocks = blocks + [(P, np.zeros(2 * n), _CENTRE)]
+    eq_blocks = blocks + [(P, target, _PULL)]
     sizes = [blk[0].shape[0] for blk in eq_blocks]
     nv = k * n + 2 * sum(sizes) + 8 * n
     cost = np.zeros(nv)
@@ -210,14 +228,32 @@ def _to_v(p: np.ndarray, dof: str) -> np.ndarray:
     return p @ _G[dof].T + _OFFSET[dof]
 
 
+def reference_updates(motions: np.ndarray, size, radius: int) -> np.ndarray:
+    """The update transforms (N, 6, entries as ``v``) that a Gaussian-smoothed path of ``radius`` would give."""
+    from ..config import SmoothConfig
+    from ..trajectory import accumulate, corrections, from_params, to_params
+    from . import make_smoother
+
+    C = accumulate(np.asarray(motions, dtype=np.float64).reshape(-1, 3, 3))
+    P = to_params(C, size)
+    S = from_params(make_smoother(SmoothConfig(method="gaussian", radius=int(radius))).smooth(P), size)
+    T, Ti = _centred(size)
+    B = T[None] @ np.linalg.inv(corrections(C, S)) @ Ti[None]   # centred output -> centred input
+    B = B / B[:, 2:3, 2:3]
+    return B[:, :2, :].reshape(-1, 6)
+
+
 def crop_constrained_path(motions: np.ndarray, size, crop: float, *, dof: str = "similarity",
-                          window: int = 240, overlap: int = 60, weights=WEIGHTS) -> np.ndarray:
+                          window: int = 240, overlap: int = 60, weights=WEIGHTS,
+                          reference_radius: int | None = 30) -> np.ndarray:
     """Corrections (N, 3, 3) of the L1-optimal path that keeps a ``crop`` window inside every frame.
 
     ``motions`` (N-1, 3, 3) maps frame ``t`` to ``t + 1``; ``crop`` in (0, 1]
     is the kept fraction of each side (the output is zoomed by ``1 / crop``);
     ``dof`` is ``translation``, ``similarity`` or ``affine``.  Clips longer
     than ``window`` frames are solved in windows overlapping by ``overlap``.
+    ``reference_radius``: radius of the Gaussian path the crop centre is
+    pulled towards (None: the frame centre).
     """
     motions = np.asarray(motions, dtype=np.float64).reshape(-1, 3, 3)
     n = len(motions) + 1
@@ -225,8 +261,10 @@ def crop_constrained_path(motions: np.ndarray, size, crop: float, *, dof: str = 
         raise ValueError(f"unknown degrees of freedom {dof!r}")
     from .._windows import solve_in_windows
 
+    ref = None if reference_radius is None or n < 2 else reference_updates(motions, size, reference_radius)
     p = solve_in_windows(n, _G[dof].shape[1],
-                         lambda a, b, fixed: _solve(motions[a:b - 1], size, crop, dof, fixed, weights),
+                         lambda a, b, fixed: _solve(motions[a:b - 1], size, crop, dof, fixed, weights,
+                                                    None if ref is None else ref[a:b]),
                          window=window, overlap=overlap, seam=_SEAM)
     return update_to_correction(_to_v(p, dof), size, crop)
 
@@ -237,12 +275,15 @@ class CropPathStream:
     :meth:`push` takes each frame's motion from the previous frame (None for
     the first) and returns ``(index, correction)`` pairs in order; every
     ``step`` frames one program is solved over the frames known so far
-    (starting from the last three committed ones, kept fixed).
+    (starting from the last three committed ones, kept fixed), the crop
+    centre pulled towards the Gaussian path of ``reference_radius`` over
+    the frames it holds.
     """
 
     def __init__(self, size, crop: float, *, dof: str = "similarity", lookahead: int = 15,
-                 weights=WEIGHTS):
+                 weights=WEIGHTS, reference_radius: int | None = 30):
         self.size, self.crop, self.dof, self.weights = size, float(crop), dof, weights
+        self.reference_radius = reference_radius
         self.lookahead = int(lookahead)
         self.step = max(1, self.lookahead // 4)
         self._motions: deque = deque()         # motions of frames [base, latest]
@@ -279,8 +320,10 @@ class CropPathStream:
 
     def _plan(self, *, final: bool) -> None:
         first_new = self._base + (0 if self._fixed is None else len(self._fixed))
-        sol = _solve(np.stack(list(self._motions)) if self._motions else np.zeros((0, 3, 3)),
-                     self.size, self.crop, self.dof, self._fixed, self.weights)
+        motions = np.stack(list(self._motions)) if self._motions else np.zeros((0, 3, 3))
+        ref = None if self.reference_radius is None or not len(motions) else \
+            reference_updates(motions, self.size, self.reference_radius)
+        sol = _solve(motions, self.size, self.crop, self.dof, self._fixed, self.weights, ref)
         last = self.n - 1 if final else min(self.n - 1, first_new + self.step - 1)
         for i in range(first_new, last + 1):
             self._ready.append((i, _to_v(sol[i - self._base][None], self.dof)[0]))
