@@ -26,10 +26,11 @@ CANDIDATES = [("gaussian", 15), ("gaussian", 20), ("gaussian", 30), ("gaussian",
 
 
 def residual(clip, smoother: str, radius: int) -> float:
-    """High-frequency misalignment (px) left when ``smoother`` plans the path from the exact motions."""
+    """High-frequency misalignment (px) left when ``smoother`` plans the path from the exact motions
+    (the path itself: ``black`` border, so that no border policy's zoom or easing enters the figure)."""
     from steadyframe.config import build_config
 
-    return _engine.exact_residual(clip, build_config(smoother=smoother, radius=radius))[0]
+    return _engine.exact_residual(clip, build_config(smoother=smoother, radius=radius, border="black"))[0]
 
 
 def main(argv=None) -> int:

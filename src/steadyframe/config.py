@@ -312,9 +312,9 @@ class RenderConfig:
     max_zoom : float
         Upper bound of the crop zoom (1.0 = none).
     zoom_cost : float
-        ``fit`` border: what the wider view is worth against steadiness (0:
-        the zoom the smoothed path needs; larger: less zoom, the path bent
-        into the frame instead).
+        ``fit`` border: what each percent of wider view is worth against
+        steadiness (0: the least zoom that adds no shake; larger: less zoom,
+        the path bent into the frame instead; 4 by default).
     extra_zoom : float
         A further zoom in percent on top of the border policy's (negative
         zooms out), as vid.stab's ``zoom``.

@@ -258,10 +258,10 @@ def _safe(W: np.ndarray, u: np.ndarray, size, max_zoom: float) -> tuple[np.ndarr
 class FitBorder(BorderPolicy):
     """No border, the zoom and the path chosen together: more field of view for a little steadiness.
 
-    ``zoom_cost`` says how much the wider view is worth (0: the zoom the
-    smoothed path needs, as ``adaptive``; larger: less zoom, the path bent
-    into the frame instead), never above ``max_zoom``.  See
-    :mod:`steadyframe.fit_frame`.
+    ``zoom_cost`` says how much each percent of wider view is worth (0: the
+    least zoom that adds no shake, about what ``adaptive`` zooms; larger:
+    less zoom, the path bent into the frame instead), never above
+    ``max_zoom``.  See :mod:`steadyframe.fit_frame`.
     """
 
     zoom_cost: float = 4.0
