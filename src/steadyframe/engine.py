@@ -94,15 +94,10 @@ def auto_crop(motions: np.ndarray, size: tuple[int, int], *, radius: int, max_zo
     crop is at least as smooth in the L1 sense; clamped so that the zoom
     stays within ``[1, max_zoom]``.
     """
-    from .smoothing import make_smoother
-    from .trajectory import accumulate
+    from .smoothing.gaussian import gaussian_corrections
     from .warp import required_zoom
-    from .config import SmoothConfig
 
-    C = accumulate(motions)
-    P = to_params(C, size)
-    S = from_params(make_smoother(SmoothConfig(method="gaussian", radius=int(radius))).smooth(P), size)
-    W, _ = clamp_corrections(corrections(C, S), size)
+    W, _ = clamp_corrections(gaussian_corrections(motions, size, radius), size)
     need = required_zoom(W, size)
     z = float(np.clip(np.max(need[np.isfinite(need)], initial=1.0), 1.0, max_zoom))
     return min(1.0 / z, 1.0 - 2.0 / min(size))

@@ -80,3 +80,13 @@ class GaussianSmoother(Smoother):
     def _stream(self, lookahead):
         r = self.radius
         return WindowStream(_weighted_fn(gaussian_weights(r), r), r, min(r, lookahead), lookahead)
+
+
+def gaussian_corrections(motions: np.ndarray, size, radius: int) -> np.ndarray:
+    """Corrections (N, 3, 3), input to output pixels, of the Gaussian path of ``radius`` through the
+    camera path that inter-frame ``motions`` (N-1, 3, 3) make (no clamping, no zoom)."""
+    from ..trajectory import accumulate, corrections, from_params, to_params
+
+    C = accumulate(np.asarray(motions, dtype=np.float64).reshape(-1, 3, 3))
+    P = to_params(C, size)
+    return corrections(C, from_params(GaussianSmoother(radius=int(radius)).smooth(P), size))

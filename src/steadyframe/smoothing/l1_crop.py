@@ -22,13 +22,15 @@ frames), subject to
 The weights are ``0, 0.1, 10`` (:data:`WEIGHTS`), not the paper's ``10, 1,
 100`` (:data:`PAPER_WEIGHTS`): the paper's first term prefers a camera that
 stands still, which on a pan or a turn puts kinks into the path where each
-still stretch starts and ends (five to ten times the residual jitter of the
-weights used here on synthetic pans, measured against the ideal frames).
+still stretch starts and ends (two to seven times the residual jitter of the
+weights used here on synthetic pans with vibration or impacts, about the same
+on handheld shake, measured against the ideal frames).
 Linear parts are weighted by the frame's half-diagonal so that every term is
 in pixels at the frame corners.  A small pull of the window towards where
 a Gaussian-smoothed path (of the smoother's radius) would put it chooses,
 among the many paths that are equally smooth in the L1 sense, the one that
-follows the camera's intended motion (and keeps the horizon where it was).  SciPy's HiGHS solves it.
+follows the camera's intended motion (and keeps the horizon where it was).
+SciPy's HiGHS solves it.
 
 Long clips are solved in overlapping windows; each window after the first
 keeps the previous window's last three frames fixed, so the derivatives stay
@@ -44,7 +46,8 @@ from collections import deque
 
 import numpy as np
 
-__all__ = ["WEIGHTS", "PAPER_WEIGHTS", "crop_constrained_path", "reference_updates", "CropPathStream", "update_to_correction", "DOF"]
+__all__ = ["WEIGHTS", "PAPER_WEIGHTS", "crop_constrained_path", "reference_updates", "CropPathStream",
+           "update_to_correction", "DOF"]
 
 log = logging.getLogger(__name__)
 
@@ -230,15 +233,10 @@ def _to_v(p: np.ndarray, dof: str) -> np.ndarray:
 
 def reference_updates(motions: np.ndarray, size, radius: int) -> np.ndarray:
     """The update transforms (N, 6, entries as ``v``) that a Gaussian-smoothed path of ``radius`` would give."""
-    from ..config import SmoothConfig
-    from ..trajectory import accumulate, corrections, from_params, to_params
-    from . import make_smoother
+    from .gaussian import gaussian_corrections
 
-    C = accumulate(np.asarray(motions, dtype=np.float64).reshape(-1, 3, 3))
-    P = to_params(C, size)
-    S = from_params(make_smoother(SmoothConfig(method="gaussian", radius=int(radius))).smooth(P), size)
     T, Ti = _centred(size)
-    B = T[None] @ np.linalg.inv(corrections(C, S)) @ Ti[None]   # centred output -> centred input
+    B = T[None] @ np.linalg.inv(gaussian_corrections(motions, size, radius)) @ Ti[None]  # centred out -> in
     B = B / B[:, 2:3, 2:3]
     return B[:, :2, :].reshape(-1, 6)
 
@@ -252,8 +250,8 @@ def crop_constrained_path(motions: np.ndarray, size, crop: float, *, dof: str = 
     is the kept fraction of each side (the output is zoomed by ``1 / crop``);
     ``dof`` is ``translation``, ``similarity`` or ``affine``.  Clips longer
     than ``window`` frames are solved in windows overlapping by ``overlap``.
-    ``reference_radius``: radius of the Gaussian path the crop centre is
-    pulled towards (None: the frame centre).
+    ``reference_radius``: radius of the Gaussian path the window is pulled
+    towards (None: the centred, upright window).
     """
     motions = np.asarray(motions, dtype=np.float64).reshape(-1, 3, 3)
     n = len(motions) + 1
@@ -275,9 +273,9 @@ class CropPathStream:
     :meth:`push` takes each frame's motion from the previous frame (None for
     the first) and returns ``(index, correction)`` pairs in order; every
     ``step`` frames one program is solved over the frames known so far
-    (starting from the last three committed ones, kept fixed), the crop
-    centre pulled towards the Gaussian path of ``reference_radius`` over
-    the frames it holds.
+    (starting from the last three committed ones, kept fixed), the window
+    pulled towards the Gaussian path of ``reference_radius`` over the frames
+    it holds.
     """
 
     def __init__(self, size, crop: float, *, dof: str = "similarity", lookahead: int = 15,
