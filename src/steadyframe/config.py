@@ -470,8 +470,8 @@ OPTIONS: dict[str, Option] = {
     "interpolation": Option("render", "interpolation", "interpolation of the warp (cubic: sharper, linear: faster)",
                             ("nearest", "linear", "cubic")),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
-    "zoom_cost": Option("render", "zoom_cost", "fit border: what the wider view is worth against steadiness "
-                        "(0: zoom as the path needs; larger: less zoom)"),
+    "zoom_cost": Option("render", "zoom_cost", "fit border: what each percent of wider view is worth against "
+                        "steadiness (0: the least zoom that adds no shake; larger: less zoom)"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
     "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),
     "denoise": Option("analysis", "denoise", "denoising of the analysis frame",
