@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
         jl, pl = _engine.exact_residual(clip, build_config(smoother="l1", crop_ratio=crop, border="black"))
         # the paper's weights, the same program otherwise (what the engine runs, called directly)
         W = l1_crop.crop_constrained_path(clip.motions(), clip.size, crop, weights=l1_crop.PAPER_WEIGHTS)
-        jp = _engine.plan_residual(clip, _Plan(W))
+        jp = _engine.plan_residual(clip, SimpleNamespace(correction=W))
         zp = float(np.mean(linear_scale(W)))
         inside = bool(np.all(required_zoom(pl.correction, clip.size) <= 1.0 + 1e-6))
         wins += jl < jg
@@ -66,13 +67,6 @@ def main(argv=None) -> int:
     print(f"\n({time.perf_counter() - t0:.1f} s)")
     print(f"\nCommand: `{C.command(__name__, argv)}`")
     return 0
-
-
-class _Plan:
-    """Just the corrections of a plan (what :func:`_engine.plan_residual` reads)."""
-
-    def __init__(self, correction):
-        self.correction = correction
 
 
 if __name__ == "__main__":
