@@ -117,11 +117,13 @@ CUT_DIR = C.WORK_DIR / "framing"
 
 # ------------------------------------------------------------------ configurations
 def default_configs() -> str:
-    """``default``, then ``border=fit``, ``border=fill`` and ``border=crop`` where those policies are registered."""
+    """``default``, then ``border=adaptive``, ``border=fit,zoom_cost=1`` (less zoom), ``border=fill`` and
+    ``border=crop`` where those policies are registered."""
     from steadyframe.render import BORDERS
 
     names = set(BORDERS.names())
-    return ";".join(["default"] + [f"border={b}" for b in ("fit", "fill", "crop") if b in names])
+    extra = {"adaptive": "border=adaptive", "fit": "border=fit,zoom_cost=1", "fill": "border=fill", "crop": "border=crop"}
+    return ";".join(["default"] + [v for k, v in extra.items() if k in names])
 
 
 def parse_configs(text: str) -> list[tuple[str, dict]]:
@@ -652,7 +654,7 @@ def report(clips: list, labels: list[str], *, argv, notes: list[str], borders: s
         out.append(C.table([x for i, x in enumerate(sh) if i not in sdrop],
                            [[x for i, x in enumerate(r) if i not in sdrop] for r in srows], digits=3))
         vs = next((lab for lab in labels if lab.startswith("vid.stab optzoom=1")), None)
-        for own in ("default", "border=fit"):
+        for own in ["default"] + [lab for lab in labels if lab.startswith("border=fit")]:
             line = _targets(cs, own, vs) if own in labels and vs else None
             if line:
                 out.append("\n" + line)

@@ -6,8 +6,10 @@ N``, ``steadyframe live``), so the table isolates what the bounded lookahead
 costs: the residual is the high-frequency misalignment between each corrected
 frame and its ideal frame (``bench.jitter.path_jitter``, cutoff 15 frames), in
 output pixels, the same figure the framing benchmark reports for steadyframe's
-own runs.  ``whole clip`` is a file's result; the default's plan needs
-``one_pass_lookahead`` frames to reproduce it exactly.
+own runs.  ``whole clip`` is a file's result; a pipe read once looks
+``one_pass_lookahead`` frames ahead (with ``--options border=adaptive`` that
+reproduces the whole clip's plan exactly; the default ``fit`` plans in the
+model-predictive form there).
 
     .venv/bin/python -m benchmarks lookahead            # 12 clips x 300 frames, about a minute
     .venv/bin/python -m benchmarks lookahead --quick    # 4 clips x 120 frames
@@ -56,7 +58,7 @@ def main(argv=None) -> int:
                                                               intensity=inten, path=path))
     rows = [(str(la), la) for la in LOOKAHEADS if exact is None or la < exact]
     if exact is not None:
-        rows.append((f"{exact} (exact)", exact))
+        rows.append((f"{exact} (a pipe's)", exact))
     rows.append(("whole clip", None))
     t0 = time.perf_counter()
     table = {name: [residual(clip, build_config(**opts, lookahead=la)) for clip in clips.values()]

@@ -43,9 +43,9 @@ def main(argv=None) -> int:
     rows, ratios = [], {c: [] for c in args.caps}
     for jit, inten, path in itertools.product(jitters, intensities, ["static", "pan"]):
         clip = synthesize(SynthSpec(n_frames=n, size=(640, 360), seed=1, jitter=jit, intensity=inten, path=path))
-        free, free_plan = _engine.exact_residual(clip, build_config())
+        free, free_plan = _engine.exact_residual(clip, build_config(border="adaptive"))
         for cap in args.caps:
-            ja, pa = _engine.exact_residual(clip, build_config(max_zoom=cap))
+            ja, pa = _engine.exact_residual(clip, build_config(border="adaptive", max_zoom=cap))
             jf, pf = _engine.exact_residual(clip, build_config(border="fit", zoom_cost=0, max_zoom=cap))
             binds = float(free_plan.zoom.max()) > cap + 1e-6
             if binds:
@@ -53,9 +53,9 @@ def main(argv=None) -> int:
             rows.append([f"{jit}/{inten}/{path}", cap, "yes" if binds else "no", free, ja, float(pa.zoom.mean()),
                          jf, float(pf.zoom.mean()), jf / ja])
     print(f"Residual jitter (px) under a zoom cap, exact motions, 640x360, {n} frames per clip\n")
-    print(C.table(["clip", "cap", "cap binds", "uncapped default", "adaptive", "adaptive mean zoom", "fit",
+    print(C.table(["clip", "cap", "cap binds", "uncapped adaptive", "adaptive", "adaptive mean zoom", "fit",
                    "fit mean zoom", "fit / adaptive"], rows, 3))
-    print("\nWhere the cap binds (the uncapped default zooms above it):\n")
+    print("\nWhere the cap binds (uncapped, adaptive zooms above it):\n")
     print(C.table(["cap", "clips", "fit / adaptive, median", "range", "fit better on"],
                   [[c, len(r), C.median(r) if r else None, C.spread(r) if r else "-",
                     f"{sum(1 for x in r if x < 1)}/{len(r)}"] for c, r in ratios.items()], 3))

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from steadyframe.config import build_config
-from steadyframe.engine import PathFollower, Stabilizer, one_pass_lookahead, plan_clip
+from steadyframe.engine import PathFollower, Stabilizer, file_lookahead, one_pass_lookahead, plan_clip
 from steadyframe.warp import required_zoom, zoom_matrix
 
 GOLDEN = np.load(Path(__file__).parent / "data" / "engine_golden.npz")
@@ -241,7 +241,7 @@ def test_a_lookahead_short_of_the_policy_lag_still_gives_a_planned_smooth_zoom()
     its zoom ramps over several frames where the per-frame rule jumps at once, and no border shows."""
     from steadyframe.render import make_border
 
-    cfg = build_config(radius=10)  # path lag 10, adaptive lag 60
+    cfg = build_config(radius=10, border="adaptive")  # path lag 10, adaptive lag 60
     motions = _shaky_motions(300)
     W, zoom = _follow(cfg, motions, 35, zoom=True)
     strong, weak = _paths(300)
@@ -266,16 +266,27 @@ def test_adaptive_stream_memory_stays_bounded():
     assert held <= 2 * policy.lag + 256 + 16, held
 
 
-def test_default_file_run_is_one_pass_with_the_whole_clip_result():
-    """The default border policy looks a bounded number of frames ahead, so a file is decoded once
+def test_adaptive_file_run_is_one_pass_with_the_whole_clip_result():
+    """The adaptive border policy looks a bounded number of frames ahead, so a file is decoded once
     with the plan the whole clip would give (up to the rounding of the share search)."""
-    cfg = build_config()
+    cfg = build_config(border="adaptive")
     la = one_pass_lookahead(cfg)
     assert la is not None and la == 30 + 4 * 30 + 4 * 15 + 16
-    cfg = build_config(radius=10)
+    cfg = build_config(radius=10, border="adaptive")
     motions = _shaky_motions(300)
     whole, zw = _follow(cfg, motions, None, zoom=True)
     one, zo = _follow(cfg, motions, one_pass_lookahead(cfg), zoom=True)
     assert _corner_error(one, whole) < 0.01
     np.testing.assert_allclose(zo, zw, atol=1e-9)
     assert np.all(required_zoom(one, SIZE) <= 1.0 + 1e-6)
+
+
+def test_default_file_run_plans_the_whole_clip_and_a_pipe_holds_as_many_frames_as_adaptive():
+    """The default (``fit``) plans a file in windows of the whole clip (two passes); a pipe read once
+    looks as far ahead as ``adaptive`` does and plans in the model-predictive form."""
+    cfg = build_config()
+    assert cfg.render.border == "fit"
+    assert file_lookahead(cfg) is None
+    assert one_pass_lookahead(cfg) == one_pass_lookahead(build_config(border="adaptive")) == 226
+
+

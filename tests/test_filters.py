@@ -24,13 +24,14 @@ def test_correlate_matches_scipy(n, radius):
     assert np.allclose(correlate(v, w, ends="zero"), correlate1d(v, w, mode="constant", cval=0.0), atol=1e-12, rtol=0)
 
 
-def test_default_run_does_not_import_scipy(shaky_clip, tmp_path):
-    """The default path (crop border, Gaussian smoother, KLT) leaves scipy out of the start-up."""
+def test_adaptive_run_does_not_import_scipy(shaky_clip, tmp_path):
+    """The adaptive border's path (Gaussian smoother, KLT) leaves scipy out of the start-up (the default
+    ``fit`` border's program needs scipy.sparse)."""
     import subprocess
     import sys
 
     run = ("import sys, steadyframe\n"
-           f"steadyframe.stabilize(r'{shaky_clip['shaky']}', r'{tmp_path / 'out.mp4'}')\n"
+           f"steadyframe.stabilize(r'{shaky_clip['shaky']}', r'{tmp_path / 'out.mp4'}', border='adaptive')\n"
            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))\n")
     out = subprocess.run([sys.executable, "-c", run], check=True, capture_output=True, text=True).stdout
     assert out.strip().splitlines()[-1] == "[]"

@@ -41,7 +41,7 @@ def _corners(W: np.ndarray) -> np.ndarray:
     return p[:, :2] / p[:, 2:]
 
 
-@pytest.mark.parametrize("zoom_cost", [0.0, 0.5, 5.0])
+@pytest.mark.parametrize("zoom_cost", [0.0, 0.1, 0.2])
 @pytest.mark.parametrize("max_zoom", [1.5, 1.06])
 def test_fit_keeps_every_output_corner_inside_every_frame(zoom_cost, max_zoom):
     clip = _clip()
@@ -56,19 +56,26 @@ def test_fit_keeps_every_output_corner_inside_every_frame(zoom_cost, max_zoom):
 
 def test_a_higher_zoom_cost_trades_steadiness_for_field_of_view():
     clip = _clip("handheld", "medium", "pan")
-    runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 0.5, 2.0)]
+    runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 1.0, 3.0)]
     zooms = [p.zoom.mean() for p in runs]
     jitters = [_jitter(clip, p) for p in runs]
-    assert zooms[0] > zooms[1] > zooms[2] >= 1.0, zooms
-    assert jitters[0] < jitters[1] < jitters[2], jitters
+    assert zooms[0] > zooms[1] > zooms[2] >= 1.0, zooms  # measured 1.137, 1.126, 1.096
+    # the first points of zoom given back cost nothing (less zoom magnifies less), then the path keeps shake
+    assert jitters[1] <= 1.01 * jitters[0] and jitters[2] > 1.1 * jitters[0], jitters  # 0.79, 0.79, 0.90
 
 
-def test_at_no_zoom_cost_fit_is_as_steady_as_adaptive_at_no_more_zoom():
-    clip = _clip("handheld", "medium", "pan")
-    adaptive = plan_clip(clip.motions(), SIZE, build_config())
-    fit = plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=0))
-    assert fit.zoom.mean() <= adaptive.zoom.mean() + 1e-3
-    assert _jitter(clip, fit) <= 1.05 * _jitter(clip, adaptive)
+def test_the_default_is_fit_at_less_zoom_than_adaptive_and_as_steady():
+    """The default zooms less than ``adaptive`` (the smoothed path at the zoom it needs) on every kind of shake,
+    leaves about as much jitter where that zoom covers the path (measured 0.2 % more to 5.8 % less) and much
+    less where it would need more than the 1.5 cap (there ``adaptive`` eases the path back)."""
+    assert build_config().render.border == "fit"
+    for jitter, intensity, path, most in (("handheld", "medium", "pan", 1.02), ("impacts", "high", "static", 1.08),
+                                          ("vibration", "medium", "rotate", 1.08), ("handheld", "high", "static", 0.8)):
+        clip = _clip(jitter, intensity, path)
+        adaptive = plan_clip(clip.motions(), SIZE, build_config(border="adaptive"))
+        default = plan_clip(clip.motions(), SIZE, build_config())
+        assert default.zoom.mean() < adaptive.zoom.mean() - 0.005, (jitter, default.zoom.mean(), adaptive.zoom.mean())
+        assert _jitter(clip, default) <= most * _jitter(clip, adaptive), (jitter, _jitter(clip, default))
 
 
 @pytest.mark.parametrize("jitter,intensity,path,factor", [("handheld", "medium", "pan", 0.8),
@@ -76,7 +83,7 @@ def test_at_no_zoom_cost_fit_is_as_steady_as_adaptive_at_no_more_zoom():
 def test_under_a_binding_cap_fit_bends_the_path_more_smoothly_than_adaptive(jitter, intensity, path, factor):
     """Both at zoom 1.1 where the path needs more: bending it smoothly leaves less jitter than easing it."""
     clip = _clip(jitter, intensity, path)
-    adaptive = plan_clip(clip.motions(), SIZE, build_config(max_zoom=1.1))
+    adaptive = plan_clip(clip.motions(), SIZE, build_config(border="adaptive", max_zoom=1.1))
     fit = plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=0, max_zoom=1.1))
     assert adaptive.zoom.max() == pytest.approx(1.1) and fit.zoom.max() <= 1.1 + 1e-9
     assert _jitter(clip, fit) < factor * _jitter(clip, adaptive)
@@ -108,17 +115,17 @@ def test_corrections_slower_than_the_smoother_are_given_back_for_less_zoom_witho
     """A slow drift is camera motion, not shake: following it saves zoom and adds no shake; shake is kept out."""
     fast = _shifts(150, lambda t: 4.0 * np.sin(t / 2.0), lambda t: 2.0 * np.cos(t / 3.0))
     slow = _shifts(150, lambda t: 4.0 * np.sin(t / 40.0), lambda t: 2.0 * np.cos(t / 50.0))
-    policy = make_border("fit", SIZE, zoom_cost=0.1, radius=30)
+    policy = make_border("fit", SIZE, zoom_cost=3.0, radius=30)
     for W in (fast, slow):
         assert required_zoom(W, SIZE).max() == pytest.approx(1.0256, abs=1e-3)  # the same need
     out_fast, zoom_fast = policy.plan(fast)
     out_slow, zoom_slow = policy.plan(slow)
-    assert zoom_fast.max() > 1.024  # measured 1.0253: the shake stays corrected
-    assert zoom_slow.max() < 1.005  # measured 1.0006
+    assert zoom_fast.max() > 1.024  # measured 1.0255: the shake stays corrected
+    assert zoom_slow.max() < 1.005  # measured 1.0010
     u = _as_adjustment(slow, out_slow, SIZE)
     assert np.abs(u[:, 2:]).max() > 3.0  # it followed the drift (4 px) ...
     added = shake(u[:, 2:], policy.time_scale)
-    assert np.sqrt(np.mean(added ** 2)) < 0.1  # ... slowly: it adds no shake at the smoother's time scale (0.04)
+    assert np.sqrt(np.mean(added ** 2)) < 0.05  # ... slowly: it adds no shake at its time scale (0.004 px)
     assert np.all(required_zoom(out_slow, SIZE) <= 1.0 + 1e-6)
 
 
@@ -128,28 +135,30 @@ def test_long_clips_are_solved_in_windows_without_a_seam():
     whole, whole_zoom = FitBorder(SIZE, radius=30, window=500).plan(plan.correction)
     windows, windows_zoom = FitBorder(SIZE, radius=30, window=150, overlap=40).plan(plan.correction)
     assert np.all(required_zoom(windows, SIZE) <= 1.0 + 1e-6)
-    # the same path to within a slow drift (a window's end cannot see what comes after it: 1.4 px at most) ...
+    # the same path to within a slow drift (slow drift is free, and each window prices its zoom at its own
+    # shake: 8.2 px at most at the corners) ...
     diff = (_corners(whole) - _corners(windows)).reshape(len(whole), -1)
-    assert np.abs(diff).max() < 2.0
-    # ... that never jumps at a seam (measured 0.06 px from one frame to the next) ...
-    assert np.abs(np.diff(diff, axis=0)).max() < 0.2
+    assert np.abs(diff).max() < 12.0
+    # ... that never jumps at a seam (measured 0.17 px from one frame to the next) ...
+    assert np.abs(np.diff(diff, axis=0)).max() < 0.25
     # ... as steady, at the same zoom
     jw = path_jitter(np.einsum("nij,njk->nik", whole, _shake(clip)), SIZE)
     jn = path_jitter(np.einsum("nij,njk->nik", windows, _shake(clip)), SIZE)
     assert jn <= 1.03 * jw
-    assert abs(windows_zoom.mean() - whole_zoom.mean()) < 0.003
+    assert abs(windows_zoom.mean() - whole_zoom.mean()) < 0.006
 
 
 def test_a_bounded_lookahead_follows_the_plan_without_a_border():
-    clip = _clip("handheld", "medium", "pan")
+    """A pipe read once (the default's 226 frames of lookahead) plans in the model-predictive form."""
+    clip = _clip("handheld", "medium", "pan", n=400, seed=5)
     offline = plan_clip(clip.motions(), SIZE, build_config(border="fit"))
-    streamed = plan_clip(clip.motions(), SIZE, build_config(border="fit", lookahead=90))
+    streamed = plan_clip(clip.motions(), SIZE, build_config(border="fit", lookahead=226))
     assert np.all(required_zoom(streamed.correction, SIZE) <= 1.0 + 1e-6)
     # as steady, at the same zoom, and close to it frame by frame (a slow drift the lookahead cannot see
-    # coming is followed a little later: measured 1.1 px at the corners at most)
+    # coming is followed a little later: measured 2.0 px at the corners at most)
     assert _jitter(clip, streamed) <= 1.05 * _jitter(clip, offline)
     assert abs(streamed.zoom.mean() - offline.zoom.mean()) < 0.005
-    assert np.abs(_corners(offline.correction) - _corners(streamed.correction)).max() < 2.0
+    assert np.abs(_corners(offline.correction) - _corners(streamed.correction)).max() < 6.0
     assert not np.allclose(offline.correction, streamed.correction)  # it did run the stream
 
 

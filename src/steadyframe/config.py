@@ -306,15 +306,17 @@ class RenderConfig:
 
     border : str
         A border policy registered in :data:`steadyframe.render.BORDERS`:
-        ``adaptive`` (the default: no border ever, at a smooth zoom that
-        follows what the path needs), ``crop`` (the same at one zoom for the
-        whole clip), ``fill``, ``black``, ``replicate``, ``reflect`` ...
+        ``fit`` (the default: no border ever, the zoom and the path chosen
+        together), ``adaptive`` (no border, a smooth zoom that follows what
+        the smoothed path needs), ``crop`` (one zoom for the whole clip),
+        ``fill``, ``black``, ``replicate``, ``reflect`` ...
     max_zoom : float
         Upper bound of the crop zoom (1.0 = none).
     zoom_cost : float
-        ``fit`` border: what each percent of wider view is worth against
-        steadiness (0: the least zoom that adds no shake; larger: less zoom,
-        the path bent into the frame instead; 4 by default).
+        ``fit`` border: what each percent of wider view is worth, as a share
+        of the shake left in the output (0: the least zoom that adds no
+        shake; larger: less zoom, the path bent into the frame instead; 0.1
+        by default).
     extra_zoom : float
         A further zoom in percent on top of the border policy's (negative
         zooms out), as vid.stab's ``zoom``.
@@ -324,9 +326,9 @@ class RenderConfig:
     codec : {"h264", "ffv1", "mjpeg", "hevc"}
     """
 
-    border: str = "adaptive"
+    border: str = "fit"
     max_zoom: float = 1.5
-    zoom_cost: float = 4.0
+    zoom_cost: float = 0.1
     extra_zoom: float = 0.0
     interpolation: str = "cubic"
     codec: str = "h264"
@@ -400,12 +402,12 @@ PRESETS: dict[str, Config] = {
         render=RenderConfig(border="crop"),
         preset="uav",
     ),
-    # Handheld phones: rotation matters, adaptive zoom keeps borders out.
+    # Handheld phones: rotation matters, the fitted zoom keeps borders out.
     "handheld": Config(
         channel=ChannelConfig(name="klt"),
         fit=FitConfig(model="similarity"),
         smooth=SmoothConfig(method="gaussian", radius=60),
-        render=RenderConfig(border="adaptive"),
+        render=RenderConfig(border="fit"),
         preset="handheld",
     ),
     # Live operator view: small analysis frame, causal smoothing with short lookahead.
@@ -470,8 +472,8 @@ OPTIONS: dict[str, Option] = {
     "interpolation": Option("render", "interpolation", "interpolation of the warp (cubic: sharper, linear: faster)",
                             ("nearest", "linear", "cubic")),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
-    "zoom_cost": Option("render", "zoom_cost", "fit border: what each percent of wider view is worth against "
-                        "steadiness (0: the least zoom that adds no shake; larger: less zoom)"),
+    "zoom_cost": Option("render", "zoom_cost", "fit border: what each percent of wider view is worth, as a share of the "
+                        "shake left (0: the least zoom that adds no shake; larger: less zoom)"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
     "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),
     "denoise": Option("analysis", "denoise", "denoising of the analysis frame",

@@ -1,39 +1,42 @@
-"""``fit``: the smoothed path bent into the frame, with the zoom as one more thing to optimise.
+"""``fit``, the default border policy: the smoothed path bent into the frame, the zoom chosen with it.
 
-A border policy for users who would rather keep more of the field of view
-than zoom as far as the smoothed path needs.  Each output frame ``t`` gets an
-adjustment ``U_t`` in its own output coordinates (a similarity about the
-frame centre: scale, rotation, shift), applied after the smoothed path's
+No border ever, at the least zoom worth its price.  Each output frame ``t``
+gets an adjustment ``U_t`` in its own output coordinates (a similarity about
+the frame centre: scale, rotation, shift), applied after the smoothed path's
 correction ``W_t``: the output samples the input through ``W_t^-1 U_t``.
 One quadratic program over a window of frames chooses every ``U_t`` to
 minimise
 
-* the shake the adjustment adds: each of its parameters (scale, rotation,
-  shift) minus a slow trend, the Hodrick-Prescott trend whose cut-off is
-  that of the smoother's own Gaussian (half the smoothing radius,
-  :func:`shake`), squared, in percent of the frame's half-diagonal.  What
-  changes more slowly than that is camera motion, not shake, and costs
-  (almost) nothing: a frame may drift slowly away from the smoothed path, or
-  zoom in and out slowly, where that saves zoom, but it may not wobble or
-  breathe;
-* its second differences (:data:`JUMP_WEIGHT`), so that what it adds never
-  jumps from one frame to the next;
-* a little of the rotation and shift themselves (so that the frame leaves the
-  smoothed path only where something asks for it);
-* ``zoom_cost`` times the zoom in percent (the wider view is worth that much:
-  at 0 the least zoom that adds no shake, larger values trade steadiness for
-  field of view);
+* the shake the adjustment adds: each of its parameters minus a slow trend
+  (the Hodrick-Prescott trend with the cut-off of a Gaussian of a quarter of
+  the smoothing radius, that of the lightly smoothed path; :func:`shake`),
+  squared, as the mean displacement over the frame's area in percent of its
+  half-diagonal.  What changes more slowly than that costs nothing: a frame
+  may drift slowly away from the smoothed path, or zoom in and out slowly,
+  where that saves zoom, but it may not wobble or breathe;
+* the zoom, at a price per percent of ``zoom_cost`` times the shake left in
+  the window (over a floor, :data:`FLOOR`, the steadiness a motion estimate
+  can vouch for): at 0 the least zoom that adds no shake; at 0.1 (the
+  default) a percent of zoom must remove a tenth of the shake left to be
+  worth it, so the zoom stops where more of it would buy little; larger
+  values trade steadiness for field of view, and at a very high price the
+  output keeps the input's shake.  A price relative to the shake keeps the
+  trade alike on a clip with a few small jolts and on one with a lot of
+  sway (an absolute price would give up the small jolts for almost nothing);
+  it is found by majorisation (a few programs, each pricing the zoom at the
+  last one's shake);
+* a tie-breaker (:data:`TIE_WEIGHT`) on the rotation and shift themselves;
 
 subject to the four corners of the output, mapped into the input frame,
 staying inside it (exact for affine and perspective corrections), the zoom
 between 1 and ``max_zoom``.  Where the smoothed path already fits at little
 zoom it is kept; where it would need more, the program weighs a larger zoom
-against bending the path (slowly first: that is free), the way the
-crop-constrained camera paths of Grundmann, Kwatra and Essa, "Auto-directed
-video stabilization with robust L1 optimal camera paths" (CVPR 2011), let
-the crop shape the path, here with quadratic terms so that the bends are
-smooth rather than kinked.  Every term is in units of the frame's size, so a
-clip gets the same trade at any resolution.
+against bending the path (slowly: that is free), the way the crop-constrained
+camera paths of Grundmann, Kwatra and Essa, "Auto-directed video
+stabilization with robust L1 optimal camera paths" (CVPR 2011), let the crop
+shape the path, here with quadratic terms so that the bends are smooth
+rather than kinked.  Every term is in units of the frame's size, so a clip
+gets the same trade at any resolution.
 
 The trends are unknowns of the program beside the adjustments, which keeps
 it banded: Clarabel (an interior-point solver) solves each one.  Long clips are
@@ -60,11 +63,13 @@ __all__ = ["FitBorder", "FitStream", "fit_corrections", "shake", "trend_weight"]
 
 log = logging.getLogger(__name__)
 
-#: Weight of the adjustment's rotation and shift themselves (percent of the half-diagonal, squared), against
-#: the shake it adds: a tie-breaker that keeps it from wandering where nothing asks for it.
-SIZE_WEIGHT = 0.01
-#: Weight of the adjustment's second differences (its frame-to-frame jumps), against its shake.
-JUMP_WEIGHT = 1000.0
+#: A tie-breaker on the adjustment's rotation and shift themselves (percent of the half-diagonal, squared),
+#: against the shake it adds: small enough never to keep shake in the output, it only picks, among equally
+#: steady paths, the one nearest the smoothed path.
+TIE_WEIGHT = 1e-6
+#: Weight of the adjustment's scale and rotation (in pixels at the frame corners) against its shift: the mean
+#: squared displacement they cause over the frame's area is a third of that at the corners.
+TURN_WEIGHT = 1.0 / 3.0
 
 
 def trend_weight(time_scale: float) -> float:
@@ -102,6 +107,12 @@ def shake(x, time_scale: float) -> np.ndarray:
     return x - np.asarray(trend).reshape(x.shape)
 
 
+#: Shake (percent of the half-diagonal, RMS) below which a path is as steady as a motion estimate can tell:
+#: the zoom's price never falls below ``zoom_cost`` times its square.
+FLOOR = 0.03
+#: Rounds of pricing the zoom at the shake left, and the change in that shake that ends them.
+PRICE_ROUNDS = 4
+PRICE_TOLERANCE = 0.1
 #: The zoom cost used for ``zoom_cost=0``: enough to choose the least zoom among equally steady paths.
 LEAST_COST = 0.002
 #: Fewest frames of the previous window held fixed at the start of the next (continuity).
@@ -155,6 +166,20 @@ def _differences(n: int, order: int):
     return sp.diags(coef, list(range(order + 1)), shape=(n - order, n), format="csr")
 
 
+def _solve(P, q, A, b, cones) -> np.ndarray | None:
+    """Clarabel's solution of ``min x'Px/2 + q'x, Ax + s = b, s in cones``, or None."""
+    import clarabel
+
+    for equilibrate in (False, True):  # the program is well scaled; the solver's own scaling can stall it
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.equilibrate_enable = equilibrate
+        solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+        if solution.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+            return np.asarray(solution.x, dtype=np.float64)
+    return None
+
+
 def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost: float, time_scale: float,
                     fixed: np.ndarray | None = None) -> np.ndarray | None:
     """Adjustments ``u`` (N, 4) of one window of corrections, or None when the solver fails.
@@ -181,23 +206,24 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
         return sp.csr_matrix((np.ones(n), (np.arange(n), base * _K * n + _K * np.arange(n) + j)), shape=(n, nv))
 
     # the shake the adjustment adds: each component z_j against a slow trend t_j (unknowns 4n..8n, the
-    # Hodrick-Prescott trend at the smoother's time scale), its frame-to-frame jumps, a little of its size
+    # Hodrick-Prescott trend at time_scale), in percent of the half-diagonal, averaged over the frame's area
     lam = trend_weight(time_scale)
     P = sp.csr_matrix((nv, nv))
     D2 = _differences(n, 2) if n > 2 else None
     for j in range(_K):
+        wgt = TURN_WEIGHT if j < 2 else 1.0
         shake_j = pick(j) - pick(_K + j)
-        P = P + 2.0 * pct ** 2 * (shake_j.T @ shake_j)
+        P = P + 2.0 * wgt * pct ** 2 * (shake_j.T @ shake_j)
         if D2 is not None:
-            for wgt, sel in ((lam, pick(_K + j)), (JUMP_WEIGHT, pick(j))):
-                DS = D2 @ sel
-                P = P + 2.0 * wgt * pct ** 2 * (DS.T @ DS)
-        if j:
-            P = P + 2.0 * SIZE_WEIGHT * pct ** 2 * (pick(j).T @ pick(j))
-    P = (P + 1e-9 * sp.eye(nv)).tocsc()
-    q = np.zeros(nv)
-    # zoom 1/a ~ 2 - a about a = 1, in percent: its cost is linear in a (at 0, just enough to pick the least zoom)
-    q[0:_K * n:_K] = -max(float(zoom_cost), LEAST_COST) * pct
+            DS = D2 @ pick(_K + j)
+            P = P + 2.0 * wgt * lam * pct ** 2 * (DS.T @ DS)
+    energy = P.tocsr()
+    for j in range(1, _K):  # a tie-breaker: among equally steady paths, the one nearest the smoothed path
+        P = P + 2.0 * TIE_WEIGHT * pct ** 2 * (pick(j).T @ pick(j))
+    # a regulariser on the unknowns near zero (rotations, shifts and their trends), not on the scales (near L)
+    small = np.ones(nv)
+    small[0:nv:_K] = 0.0
+    P = (P + sp.diags(1e-9 * small)).tocsc()
     G, h = _corner_rows(W, size)
     corners = sp.block_diag(list(G / D.reshape(n, 1, _K)), format="csr")
     A_in = [sp.hstack([corners, sp.csr_matrix((corners.shape[0], nv - _K * n))], format="csr")]
@@ -218,18 +244,26 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
     cones.append(clarabel.NonnegativeConeT(A_ineq.shape[0]))
     A = sp.vstack(blocks, format="csc")
     b = np.concatenate(rhs)
-    P = sp.triu(P, format="csc")
-    for equilibrate in (False, True):  # the program is well scaled; the solver's own scaling can stall it
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        settings.equilibrate_enable = equilibrate
-        solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-        if solution.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+    Pu = sp.triu(P, format="csc")
+    cost = max(float(zoom_cost), LEAST_COST)
+    # zoom 1/a ~ 2 - a about a = 1, in percent: its price is linear in a.  A percent of zoom is priced at
+    # `cost` times the shake left (the adjustment's, over a floor): a share of it, not an absolute amount, so
+    # that a clip with little shake keeps it as well out as one with much.  This minimises
+    # log(shake + floor) + cost * zoom by majorisation: each round prices the zoom at the last round's shake.
+    left, x = 0.0, None
+    for _ in range(PRICE_ROUNDS):
+        q = np.zeros(nv)
+        q[0:_K * n:_K] = -cost * (left + FLOOR ** 2) * pct
+        x = _solve(Pu, q, A, b, cones)
+        if x is None:
+            log.warning("fit border: the program over %d frames did not solve", n)
+            return None
+        now = float(x @ (energy @ x)) / (2.0 * n)
+        done = abs(now - left) <= PRICE_TOLERANCE * (left + FLOOR ** 2)
+        left = now
+        if done:
             break
-    else:
-        log.warning("fit border: the program over %d frames ended %s", n, solution.status)
-        return None
-    u = np.asarray(solution.x, dtype=np.float64)[:_K * n].reshape(n, _K) / D.reshape(n, _K)
+    u = x[:_K * n].reshape(n, _K) / D.reshape(n, _K)
     u[:, 0] = np.clip(u[:, 0], 1.0 / max_zoom, 1.0)
     return u
 
@@ -256,15 +290,16 @@ def _safe(W: np.ndarray, u: np.ndarray, size, max_zoom: float) -> tuple[np.ndarr
 @BORDERS.register("fit")
 @dataclass(frozen=True)
 class FitBorder(BorderPolicy):
-    """No border, the zoom and the path chosen together: more field of view for a little steadiness.
+    """No border, the zoom and the path chosen together (the default policy).
 
-    ``zoom_cost`` says how much each percent of wider view is worth (0: the
-    least zoom that adds no shake, about what ``adaptive`` zooms; larger:
-    less zoom, the path bent into the frame instead), never above
-    ``max_zoom``.  See :mod:`steadyframe.fit_frame`.
+    ``zoom_cost`` says how much each percent of wider view is worth, as a
+    share of the shake left (0: the least zoom that adds no shake; 0.1, the
+    default: a percent of zoom must remove a tenth of it; larger: less zoom,
+    the path bent into the frame instead), never above ``max_zoom``.  See
+    :mod:`steadyframe.fit_frame`.
     """
 
-    zoom_cost: float = 4.0
+    zoom_cost: float = 0.1
     window: int = 300
     overlap: int = 60
 
@@ -273,19 +308,21 @@ class FitBorder(BorderPolicy):
 
     @property
     def time_scale(self) -> float:
-        """Sigma (frames) of what counts as slow in the adjustment: the smoother's own, half its radius."""
-        return max(1.0, self.radius / 2.0)
+        """Sigma (frames) of what counts as slow in the adjustment: that of the lightly smoothed path, a
+        quarter of the radius (:func:`steadyframe.engine.weak_radius`)."""
+        return max(1.0, self.radius / 4.0)
 
     @property
     def seam(self) -> int:
         """Frames of the previous window (or of the frames already committed) held fixed at the start of the next
         program: the reach of the slow part that the shake is measured against."""
-        return max(SEAM, int(np.ceil(self.time_scale)))
+        return max(SEAM, int(np.ceil(2.0 * self.time_scale)))
 
     @property
     def lag(self) -> int:  # type: ignore[override]
-        """Future corrections the stream waits for when it may (twice the radius); the plan looks a window ahead."""
-        return 2 * max(1, self.radius)
+        """Future corrections the stream waits for when it may (six times the radius: a pipe read once holds as many
+        frames as with ``adaptive``); the plan looks a window ahead."""
+        return 6 * max(1, self.radius)
 
     def _window(self, W: np.ndarray, fixed: np.ndarray | None) -> np.ndarray:
         u = fit_corrections(W, self.size, max_zoom=self.max_zoom, zoom_cost=self.zoom_cost,

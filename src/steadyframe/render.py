@@ -4,10 +4,10 @@ A :class:`BorderPolicy` decides how the part of the output that a correction
 uncovers is dealt with: filled with a constant (``black``), by replicating or
 mirroring the edge (``replicate``, ``reflect``), or hidden by zooming in
 (``crop``: one zoom for the whole clip, the least that the path needs, the path
-eased back where even that would show a border; ``adaptive``, the default: a
-smooth zoom that follows what each stretch of the path needs; ``fit``: the zoom
-and the path chosen together, less zoom for a little steadiness,
-:mod:`steadyframe.fit_frame`).  Every policy is registered in
+eased back where even that would show a border; ``adaptive``: a smooth zoom
+that follows what each stretch of the smoothed path needs; ``fit``, the
+default: the zoom and the path chosen together, the least zoom worth its
+price, :mod:`steadyframe.fit_frame`).  Every policy is registered in
 :data:`BORDERS` under its name and offers two ways to run:
 
 * :meth:`BorderPolicy.plan` -- final corrections and zooms for a whole clip;
