@@ -196,3 +196,18 @@ def test_live_stabilizer_with_fit_keeps_its_latency_and_shows_no_border():
     W = np.stack([o.correction for o in out])
     assert np.all(required_zoom(W, SIZE) <= 1.0 + 1e-6)
     assert max(o.zoom for o in out) > 1.0  # the shake needed some zoom: not vacuous
+
+
+def test_a_short_lookahead_solves_every_program(caplog):
+    """The frames a stream holds from its last step are fixed, not bound again: a held frame that touches a
+    bound within the solver's tolerance must not make the next program infeasible (and fall back)."""
+    import logging
+
+    size = (640, 360)
+    clip = synthesize(SynthSpec(n_frames=240, size=size, seed=300, jitter="handheld", intensity="high"))
+    with caplog.at_level(logging.WARNING, logger="steadyframe.fit_frame"):
+        plan = plan_clip(clip.motions(), size, build_config(border="fit", lookahead=60))
+    assert not [r for r in caplog.records if "did not solve" in r.getMessage()]
+    assert np.all(required_zoom(plan.correction, size) <= 1.0 + 1e-6)
+    shake = path_jitter(clip.jitter, size)
+    assert path_jitter(np.einsum("nij,njk->nik", plan.correction, _shake(clip)), size) < 0.5 * shake

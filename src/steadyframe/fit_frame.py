@@ -232,15 +232,18 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
     A_in += [a_rows, -a_rows, b_rows, -b_rows]
     b_in += [np.full(n, L), np.full(n, -L / max_zoom), np.full(n, _MAX_TURN * L), np.full(n, _MAX_TURN * L)]
     blocks, rhs, cones = [], [], []
+    A_ineq, b_ineq = sp.vstack(A_in, format="csr"), np.concatenate(b_in)
     if fixed is not None and len(fixed):
         k = min(len(fixed), n)
         idx = np.arange(_K * k)
         blocks.append(sp.csr_matrix((np.ones(len(idx)), (np.arange(len(idx)), idx)), shape=(len(idx), nv)))
         rhs.append(np.asarray(fixed, dtype=np.float64)[:k].reshape(-1) * D[:len(idx)])
         cones.append(clarabel.ZeroConeT(len(idx)))
-    A_ineq = sp.vstack(A_in, format="csr")
+        # the held frames need no bounds of their own: within the solver's tolerance they can miss them
+        frame = np.concatenate([np.repeat(np.arange(n), G.shape[1]), np.tile(np.arange(n), 4)])
+        A_ineq, b_ineq = A_ineq[frame >= k], b_ineq[frame >= k]
     blocks.append(A_ineq)
-    rhs.append(np.concatenate(b_in))
+    rhs.append(b_ineq)
     cones.append(clarabel.NonnegativeConeT(A_ineq.shape[0]))
     A = sp.vstack(blocks, format="csc")
     b = np.concatenate(rhs)
