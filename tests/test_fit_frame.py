@@ -55,13 +55,12 @@ def test_fit_keeps_every_output_corner_inside_every_frame(zoom_cost, max_zoom):
 
 
 def test_a_higher_zoom_cost_trades_steadiness_for_field_of_view():
-    clip = _clip("handheld", "medium", "pan")
-    runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 1.0, 3.0)]
+    clip = _clip("impacts", "high", "pan")
+    runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 0.3, 1.0)]
     zooms = [p.zoom.mean() for p in runs]
     jitters = [_jitter(clip, p) for p in runs]
-    assert zooms[0] > zooms[1] > zooms[2] >= 1.0, zooms  # measured 1.137, 1.126, 1.096
-    # the first points of zoom given back cost nothing (less zoom magnifies less), then the path keeps shake
-    assert jitters[1] <= 1.01 * jitters[0] and jitters[2] > 1.1 * jitters[0], jitters  # 0.79, 0.79, 0.90
+    assert zooms[0] > zooms[1] + 0.005 > zooms[2] + 0.03 >= 1.0, zooms  # measured 1.242, 1.231, 1.197
+    assert jitters[0] < jitters[1] < jitters[2], jitters  # 0.332, 0.345, 0.384
 
 
 def test_the_default_is_fit_at_less_zoom_than_adaptive_and_as_steady():
@@ -115,17 +114,17 @@ def test_corrections_slower_than_the_smoother_are_given_back_for_less_zoom_witho
     """A slow drift is camera motion, not shake: following it saves zoom and adds no shake; shake is kept out."""
     fast = _shifts(150, lambda t: 4.0 * np.sin(t / 2.0), lambda t: 2.0 * np.cos(t / 3.0))
     slow = _shifts(150, lambda t: 4.0 * np.sin(t / 40.0), lambda t: 2.0 * np.cos(t / 50.0))
-    policy = make_border("fit", SIZE, zoom_cost=3.0, radius=30)
+    policy = make_border("fit", SIZE, zoom_cost=1.0, radius=30)
     for W in (fast, slow):
         assert required_zoom(W, SIZE).max() == pytest.approx(1.0256, abs=1e-3)  # the same need
     out_fast, zoom_fast = policy.plan(fast)
     out_slow, zoom_slow = policy.plan(slow)
-    assert zoom_fast.max() > 1.024  # measured 1.0255: the shake stays corrected
-    assert zoom_slow.max() < 1.005  # measured 1.0010
+    assert zoom_fast.max() > 1.024  # measured 1.0256: the shake stays corrected
+    assert zoom_slow.max() < 1.012  # measured 1.0090
     u = _as_adjustment(slow, out_slow, SIZE)
     assert np.abs(u[:, 2:]).max() > 3.0  # it followed the drift (4 px) ...
     added = shake(u[:, 2:], policy.time_scale)
-    assert np.sqrt(np.mean(added ** 2)) < 0.05  # ... slowly: it adds no shake at its time scale (0.004 px)
+    assert np.sqrt(np.mean(added ** 2)) < 0.05  # ... slowly: it adds no shake at its time scale (0.002 px)
     assert np.all(required_zoom(out_slow, SIZE) <= 1.0 + 1e-6)
 
 
@@ -174,7 +173,7 @@ def test_a_failed_program_gives_the_adaptive_decision(monkeypatch):
     np.testing.assert_allclose(zoom, want_zoom, rtol=1e-6)
 
 
-@pytest.mark.parametrize("bad", [-0.1, 101, True, "x"])
+@pytest.mark.parametrize("bad", [-0.1, 1.5, 101, True, "x"])
 def test_an_absurd_zoom_cost_is_refused(bad):
     with pytest.raises(OptionError, match="zoom.cost"):
         build_config(border="fit", zoom_cost=bad)

@@ -314,9 +314,10 @@ class RenderConfig:
         Upper bound of the crop zoom (1.0 = none).
     zoom_cost : float
         ``fit`` border: what each percent of wider view is worth, as a share
-        of the shake left in the output (0: the least zoom that adds no
-        shake; larger: less zoom, the path bent into the frame instead; 0.1
-        by default).
+        of the shake left in the output, 0 to 1 (0: the least zoom that adds
+        no shake; larger: less zoom, the path bent into the frame instead;
+        0.1 by default).  Above 1 the price outruns the shake and the path
+        gives up whole jolts, so it is refused; ``max_zoom`` caps the zoom.
     extra_zoom : float
         A further zoom in percent on top of the border policy's (negative
         zooms out), as vid.stab's ``zoom``.
@@ -342,7 +343,7 @@ class RenderConfig:
         BORDERS.get(self.border)
         _check(1.0 <= self.max_zoom <= 4.0, f"max zoom must be in [1, 4], got {self.max_zoom}")
         _check(isinstance(self.zoom_cost, (int, float)) and not isinstance(self.zoom_cost, bool)
-               and 0 <= self.zoom_cost <= 100, f"zoom cost must be in [0, 100], got {self.zoom_cost!r}")
+               and 0 <= self.zoom_cost <= 1, f"zoom cost must be in [0, 1], got {self.zoom_cost!r}")
         _check(isinstance(self.extra_zoom, (int, float)) and -50 <= self.extra_zoom <= 300,
                f"extra zoom must be in [-50, 300] percent, got {self.extra_zoom!r}")
         _one_of(self.interpolation, {"nearest", "linear", "cubic"}, "interpolation")
