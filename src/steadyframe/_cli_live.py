@@ -37,7 +37,8 @@ def add_parsers(sub) -> None:
                    help="l1 smoother: keep this fraction of each side (default: 0.9 live)")
     p.add_argument("--max-zoom", type=float, metavar="Z", help="largest zoom a border policy may apply (default: 1.5)")
     p.add_argument("--zoom-cost", type=float, metavar="C",
-                   help="fit border: what each percent of wider view is worth, as a share of the shake left (default: 0.1)")
+                   help="fit border: what each percent of wider view is worth, as a share of the shake left, 0 to 1 "
+                        "(default: 0.1)")
     p.add_argument("--loop", action="store_true", help="play a file or folder again when it ends")
     p.add_argument("--fps", type=float, help="frame rate of an image folder (default: 30)")
     p.add_argument("--record", metavar="OUT", help="save the stabilized stream (.mp4/.mkv/.mov h264, .avi mjpeg)")

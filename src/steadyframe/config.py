@@ -474,7 +474,7 @@ OPTIONS: dict[str, Option] = {
                             ("nearest", "linear", "cubic")),
     "max_zoom": Option("render", "max_zoom", "largest zoom a border policy may apply"),
     "zoom_cost": Option("render", "zoom_cost", "fit border: what each percent of wider view is worth, as a share of the "
-                        "shake left (0: the least zoom that adds no shake; larger: less zoom)"),
+                        "shake left, 0 to 1 (0: the least zoom that adds no shake; larger: less zoom)"),
     "scale": Option("analysis", "scale", "analysis scale in (0, 1]; 0 = from --analysis-width"),
     "analysis_width": Option("analysis", "target_width", "longer side of the analysis frame", metavar="PX"),
     "denoise": Option("analysis", "denoise", "denoising of the analysis frame",

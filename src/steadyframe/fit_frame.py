@@ -19,12 +19,12 @@ minimise
   can vouch for): at 0 the least zoom that adds no shake; at 0.1 (the
   default) a percent of zoom must remove a tenth of the shake left to be
   worth it, so the zoom stops where more of it would buy little; larger
-  values trade steadiness for field of view, and at a very high price the
-  output keeps the input's shake.  A price relative to the shake keeps the
-  trade alike on a clip with a few small jolts and on one with a lot of
-  sway (an absolute price would give up the small jolts for almost nothing);
-  it is found by majorisation (a few programs, each pricing the zoom at the
-  last one's shake);
+  values (up to 1; beyond, the price outruns the shake on sparse jolts and
+  the path keeps them) trade steadiness for field of view.  A price relative
+  to the shake keeps the trade alike on a clip with a few small jolts and on
+  one with a lot of sway (an absolute price would give up the small jolts
+  for almost nothing); it is found by majorisation (a few programs, each
+  pricing the zoom at the last one's shake);
 * a tie-breaker (:data:`TIE_WEIGHT`) on the rotation and shift themselves;
 
 subject to the four corners of the output, mapped into the input frame,
