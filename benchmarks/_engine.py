@@ -13,8 +13,6 @@ from typing import Iterable
 
 import numpy as np
 
-#: Border policies that only decide a zoom; their pixels are filled by edge replication.
-_ZOOM_BORDERS = ("crop", "adaptive")
 
 
 def plan(motions, size: tuple[int, int], cfg):
@@ -64,9 +62,10 @@ def analyze(frames: Iterable, cfg, size: tuple[int, int]) -> list:
 def warp(fr, correction: np.ndarray, border: str, *, planes: bool) -> tuple[np.ndarray, bool]:
     """Decoded frame ``fr`` warped by ``correction`` under border policy ``border``:
     ``(I420 planes, True)`` when ``planes`` and the frame carries them, else ``(BGR, False)``."""
+    from steadyframe.render import BORDERS
     from steadyframe.warp import warp_frame, warp_i420
 
-    mode = "replicate" if border in _ZOOM_BORDERS else border
+    mode = BORDERS.get(border).warp_mode  # e.g. a zoom policy warps with edge replication
     yuv = getattr(fr, "yuv", None)
     if planes and yuv is not None:
         return warp_i420(yuv, correction, mode), True
