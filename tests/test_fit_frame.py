@@ -208,5 +208,4 @@ def test_a_short_lookahead_solves_every_program(caplog):
         plan = plan_clip(clip.motions(), size, build_config(border="fit", lookahead=60))
     assert not [r for r in caplog.records if "did not solve" in r.getMessage()]
     assert np.all(required_zoom(plan.correction, size) <= 1.0 + 1e-6)
-    shake = path_jitter(clip.jitter, size)
-    assert path_jitter(np.einsum("nij,njk->nik", plan.correction, _shake(clip)), size) < 0.5 * shake
+    assert _jitter(clip, plan) < 0.5 * path_jitter(clip.jitter, size)
