@@ -54,6 +54,44 @@ def test_fit_keeps_every_output_corner_inside_every_frame(zoom_cost, max_zoom):
     assert _jitter(clip, plan) < 0.9 * path_jitter(clip.jitter, SIZE)
 
 
+def _breathing_motions(n=150, depth=0.06, seed=5):
+    """A camera whose scale shakes (``depth`` at its peaks, a 12-frame period) over a handheld shake."""
+    from steadyframe.trajectory import centre_matrix
+
+    rng = np.random.default_rng(seed)
+    log_scale = depth * np.sin(2 * np.pi * np.arange(n) / 12.0)
+    T = centre_matrix(SIZE)
+    out = []
+    for i in range(1, n):
+        m = np.eye(3)
+        m[:2, :2] *= np.exp(log_scale[i] - log_scale[i - 1])
+        m[:2, 2] = rng.normal(0.0, 1.5, 2)
+        out.append(np.linalg.inv(T) @ m @ T)
+    return np.stack(out)
+
+
+def test_the_zoom_cap_bounds_the_magnification_the_smoothed_paths_own_scale_included(caplog):
+    """Where the smoothed path shrinks or magnifies the frame itself (a camera whose scale shakes), the cap still
+    holds for what the viewer sees, the program still solves (it follows the shake's scale where the cap needs it)
+    and the reported zoom is the output's magnification."""
+    import logging
+
+    from steadyframe.warp import linear_scale
+
+    m, max_zoom = _breathing_motions(), 1.05
+    free = plan_clip(m, SIZE, build_config(border="black"))
+    own = linear_scale(free.correction)
+    # not vacuous: the path alone shrinks some frames more than the cap could make up for, magnifies others past it
+    assert own.min() < 1.0 / max_zoom and own.max() > max_zoom
+    with caplog.at_level(logging.WARNING, logger="steadyframe.fit_frame"):
+        plan = plan_clip(m, SIZE, build_config(border="fit", max_zoom=max_zoom))
+    assert not [r for r in caplog.records if "did not solve" in r.getMessage()]
+    seen = linear_scale(plan.correction)
+    assert seen.max() <= max_zoom + 1e-6, seen.max()
+    np.testing.assert_allclose(plan.zoom, seen, rtol=1e-9)
+    assert np.all(required_zoom(plan.correction, SIZE) <= 1.0 + 1e-6)
+
+
 def test_a_higher_zoom_cost_trades_steadiness_for_field_of_view():
     clip = _clip("impacts", "high", "pan")
     runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 0.3, 1.0)]

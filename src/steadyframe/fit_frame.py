@@ -28,8 +28,11 @@ minimise
 * a tie-breaker (:data:`TIE_WEIGHT`) on the rotation and shift themselves;
 
 subject to the four corners of the output, mapped into the input frame,
-staying inside it (exact for affine and perspective corrections), the zoom
-between 1 and ``max_zoom``.  Where the smoothed path already fits at little
+staying inside it (exact for affine and perspective corrections), and the
+output's magnification at most ``max_zoom`` (the smoothed path's own scale
+included: where it shrinks the frame, the adjustment may zoom past the cap to
+make up for it, where it magnifies, the adjustment may zoom out; the zoom
+reported is the magnification).  Where the smoothed path already fits at little
 zoom it is kept; where it would need more, the program weighs a larger zoom
 against bending the path (slowly: that is free), the way the crop-constrained
 camera paths of Grundmann, Kwatra and Essa, "Auto-directed video
@@ -229,8 +232,9 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
     A_in = [sp.hstack([corners, sp.csr_matrix((corners.shape[0], nv - _K * n))], format="csr")]
     b_in = [h.reshape(-1)]
     a_rows, b_rows = pick(0), pick(1)
+    low, high = _scale_bounds(W, max_zoom)
     A_in += [a_rows, -a_rows, b_rows, -b_rows]
-    b_in += [np.full(n, L), np.full(n, -L / max_zoom), np.full(n, _MAX_TURN * L), np.full(n, _MAX_TURN * L)]
+    b_in += [high * L, -low * L, np.full(n, _MAX_TURN * L), np.full(n, _MAX_TURN * L)]
     blocks, rhs, cones = [], [], []
     A_ineq, b_ineq = sp.vstack(A_in, format="csr"), np.concatenate(b_in)
     if fixed is not None and len(fixed):
@@ -267,27 +271,36 @@ def fit_corrections(corrections: np.ndarray, size, *, max_zoom: float, zoom_cost
         if done:
             break
     u = x[:_K * n].reshape(n, _K) / D.reshape(n, _K)
-    u[:, 0] = np.clip(u[:, 0], 1.0 / max_zoom, 1.0)
+    u[:, 0] = np.clip(u[:, 0], low, high)
     return u
 
 
+def _scale_bounds(W: np.ndarray, max_zoom: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the range of the adjustment's scale ``a``: the output's magnification (the correction's own
+    scale over ``a``) at most ``max_zoom``, and at least 1 (or the correction's own, where that is less)."""
+    from .warp import linear_scale
+
+    s = linear_scale(W)
+    return s / max_zoom, np.maximum(s, 1.0)
+
+
 def _safe(W: np.ndarray, u: np.ndarray, size, max_zoom: float) -> tuple[np.ndarray, np.ndarray]:
-    """Corrections and zooms of adjustments ``u``, each frame made border-free by a last touch of zoom.
+    """Corrections and magnifications of adjustments ``u``, each frame made border-free by a last touch of zoom.
 
     The program's answer is inside the frame to its tolerance; a frame that
     still leaves a sliver is zoomed just enough about its centre (never above
     ``max_zoom``; the warp replicates the edge beyond that).
     """
-    from .warp import required_zoom, zoom_matrix
+    from .warp import linear_scale, required_zoom, zoom_matrix
 
     out = _apply(W, u, size)
+    scale = linear_scale(out)
     extra = np.clip(required_zoom(out, size), 1.0, None)
     extra = np.where(np.isfinite(extra), extra, 1.0)
-    zoom = np.minimum(extra / u[:, 0], max_zoom)
-    extra = zoom * u[:, 0]
+    extra = np.minimum(extra, np.maximum(max_zoom / scale, 1.0))
     if np.any(extra > 1.0):
         out = np.stack([zoom_matrix(e, size) @ m if e > 1.0 else m for e, m in zip(extra, out)])
-    return out, zoom
+    return out, scale * extra
 
 
 @BORDERS.register("fit")
