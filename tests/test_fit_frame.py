@@ -92,6 +92,21 @@ def test_the_zoom_cap_bounds_the_magnification_the_smoothed_paths_own_scale_incl
     assert np.all(required_zoom(plan.correction, SIZE) <= 1.0 + 1e-6)
 
 
+@pytest.mark.parametrize("border,lookahead", [("adaptive", None), ("adaptive", 400), ("adaptive", 10),
+                                               ("crop", None)])
+def test_the_other_zoom_policies_keep_the_magnification_under_the_cap_too(border, lookahead):
+    """``adaptive`` and ``crop`` (offline, streamed with their whole lag, and streamed short) do not zoom past the
+    cap where the smoothed path's own scale already magnifies the frame, and still show no border."""
+    from steadyframe.warp import linear_scale
+
+    m, max_zoom = _breathing_motions(), 1.05
+    plan = plan_clip(m, SIZE, build_config(border=border, max_zoom=max_zoom, lookahead=lookahead))
+    seen = linear_scale(plan.correction)
+    assert seen.max() <= max_zoom + 1e-6, seen.max()
+    assert plan.zoom.max() > 1.01  # not vacuous: the policy zooms
+    assert np.all(required_zoom(plan.correction, SIZE) <= 1.0 + 1e-3)
+
+
 def test_a_higher_zoom_cost_trades_steadiness_for_field_of_view():
     clip = _clip("impacts", "high", "pan")
     runs = [plan_clip(clip.motions(), SIZE, build_config(border="fit", zoom_cost=c)) for c in (0.0, 0.3, 1.0)]

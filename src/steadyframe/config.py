@@ -311,9 +311,9 @@ class RenderConfig:
         the smoothed path needs), ``crop`` (one zoom for the whole clip),
         ``fill``, ``black``, ``replicate``, ``reflect`` ...
     max_zoom : float
-        Upper bound of the crop zoom (1.0 = none).  With ``fit`` it bounds the
-        output's magnification, the smoothed path's own scale included; the
-        other policies bound the zoom they add.
+        Upper bound of the crop zoom (1.0 = none): of the output's
+        magnification, the smoothed path's own scale included (``fit``,
+        ``adaptive``, ``crop``).
     zoom_cost : float
         ``fit`` border: what each percent of wider view is worth, as a share
         of the shake left in the output, 0 to 1 (0: the least zoom that adds

@@ -194,6 +194,24 @@ def _smooth_bound(values: np.ndarray, radius: int, *, below: bool) -> np.ndarray
     return np.minimum(out, values) if below else np.maximum(out, values)
 
 
+def within_cap(zoom, corrections: np.ndarray, max_zoom: float) -> np.ndarray:
+    """``zoom`` (per frame) lowered where it would magnify ``corrections`` (N, 3, 3) -- their own scale included,
+    or that of any blend of them with no correction -- past ``max_zoom``; never below 1 (N,)."""
+    from .warp import linear_scale
+
+    cap = np.maximum(float(max_zoom) / np.maximum(linear_scale(corrections), 1.0), 1.0)
+    return np.minimum(np.broadcast_to(np.asarray(zoom, dtype=np.float64), cap.shape), cap)
+
+
+def share_within_cap(corrections: np.ndarray, max_zoom: float) -> np.ndarray:
+    """Per frame, the largest share (of the log-scale) of ``corrections`` that magnifies by at most ``max_zoom`` (N,)."""
+    from .warp import linear_scale
+
+    log_s = np.log(np.maximum(linear_scale(corrections), 1e-9))
+    limit = np.log(float(max_zoom))
+    return np.where(log_s > limit, limit / np.maximum(log_s, 1e-12), 1.0)
+
+
 class _FitStream(ZoomStream):
     """Bounded-lookahead form of :class:`CropBorder`/:class:`AdaptiveBorder`.
 
@@ -221,13 +239,15 @@ class _FitStream(ZoomStream):
         fits = float(share_that_fits(Ws, Ww, self._zoom, self._size)[0])
         self._share = min(fits, self._share + self._rise)
         out = _blend(Ws, Ww, self._share, self._size)
+        zoom = float(within_cap(self._zoom, out, self._max)[0])
         # where even the weak path needs more than max_zoom, ease towards no correction
-        fits_all = required_zoom(out, self._size)[0] <= self._zoom
-        kept = 1.0 if fits_all else float(share_that_fits(out, np.eye(3)[None], self._zoom, self._size)[0])
+        fits_all = required_zoom(out, self._size)[0] <= zoom
+        kept = 1.0 if fits_all else float(share_that_fits(out, np.eye(3)[None], zoom, self._size)[0])
+        kept = min(kept, float(share_within_cap(out, self._max)[0]))
         self._kept = min(kept, self._kept + self._rise)
         if self._kept < 1.0:
             out = _blend(out, np.eye(3)[None], self._kept, self._size)
-        return zoom_matrix(self._zoom, self._size) @ out[0], self._zoom
+        return zoom_matrix(zoom, self._size) @ out[0], zoom
 
 
 @BORDERS.register("crop")
@@ -245,6 +265,9 @@ class CropBorder(BorderPolicy):
     zoom needs (the shake shows there, a border does not).  So the output
     keeps as much of the field of view as the shake allows, is as steady as
     the smoother makes it wherever that fits, and never shows a border.
+    ``max_zoom`` bounds the output's magnification: where the smoothed path's
+    own scale magnifies a frame, the zoom is lowered by as much (and the
+    correction eased towards none where that scale alone is past the cap).
     """
 
     name: ClassVar[str] = "crop"
@@ -266,8 +289,9 @@ class CropBorder(BorderPolicy):
         zoom = self._zoom_plan(W, Ww)
         share = self._bound(self._fits(W, Ww, zoom))
         out = _blend(W, Ww, share, self.size)
+        zoom = within_cap(zoom, out, self.max_zoom)  # what the path's own scale magnifies, the zoom need not
         # where even the weak path needs more than max_zoom: ease the correction towards none
-        kept = self._bound(self._fits(out, None, zoom))
+        kept = self._bound(self._kept_fits(out, zoom))
         return self._final(out, kept, zoom), zoom
 
     # the steps of ``plan``, shared with the stream that reproduces it
@@ -276,6 +300,11 @@ class CropBorder(BorderPolicy):
         if weak is None:
             weak = np.broadcast_to(np.eye(3), strong.shape)
         return share_that_fits(strong, weak, zoom, self.size)
+
+    def _kept_fits(self, out: np.ndarray, zoom) -> np.ndarray:
+        """Per frame: the largest share of ``out`` (the rest no correction) that ``zoom`` covers and that magnifies
+        by at most ``max_zoom``."""
+        return np.minimum(self._fits(out, None, zoom), share_within_cap(out, self.max_zoom))
 
     def _bound(self, shares: np.ndarray) -> np.ndarray:
         """Shares made smooth over ``share_radius`` frames, never above the per-frame ones."""
@@ -417,8 +446,10 @@ class _PlanStream(ZoomStream):
             a, b = self._window(lo, hi, self._reach_share, self._zd, final)
             share = p._bound(self._get("fits", a, b))[lo - a:hi - a]
             out = _blend(self._get("W", lo, hi), self._get("Ww", lo, hi), share, p.size)
+            zoom = within_cap(self._get("zoom", lo, hi), out, p.max_zoom)
+            s["zoom"][lo - self._base:hi - self._base] = list(zoom)
             s["out"].extend(out)
-            s["fits_out"].extend(p._fits(out, None, self._get("zoom", lo, hi)))
+            s["fits_out"].extend(p._kept_fits(out, zoom))
             self._sd = hi
         # kept share of the correction: a smooth bound of those; then the final corrections
         hi = self._sd if final else self._sd - self._reach_share
