@@ -70,10 +70,11 @@ def _breathing_motions(n=150, depth=0.06, seed=5):
     return np.stack(out)
 
 
-def test_the_zoom_cap_bounds_the_magnification_the_smoothed_paths_own_scale_included(caplog):
+@pytest.mark.parametrize("lookahead", [None, 60])
+def test_the_zoom_cap_bounds_the_magnification_the_smoothed_paths_own_scale_included(lookahead, caplog):
     """Where the smoothed path shrinks or magnifies the frame itself (a camera whose scale shakes), the cap still
     holds for what the viewer sees, the program still solves (it follows the shake's scale where the cap needs it)
-    and the reported zoom is the output's magnification."""
+    and the reported zoom is the output's magnification; offline and in the model-predictive stream."""
     import logging
 
     from steadyframe.warp import linear_scale
@@ -84,7 +85,7 @@ def test_the_zoom_cap_bounds_the_magnification_the_smoothed_paths_own_scale_incl
     # not vacuous: the path alone shrinks some frames more than the cap could make up for, magnifies others past it
     assert own.min() < 1.0 / max_zoom and own.max() > max_zoom
     with caplog.at_level(logging.WARNING, logger="steadyframe.fit_frame"):
-        plan = plan_clip(m, SIZE, build_config(border="fit", max_zoom=max_zoom))
+        plan = plan_clip(m, SIZE, build_config(border="fit", max_zoom=max_zoom, lookahead=lookahead))
     assert not [r for r in caplog.records if "did not solve" in r.getMessage()]
     seen = linear_scale(plan.correction)
     assert seen.max() <= max_zoom + 1e-6, seen.max()
