@@ -194,22 +194,18 @@ def _smooth_bound(values: np.ndarray, radius: int, *, below: bool) -> np.ndarray
     return np.minimum(out, values) if below else np.maximum(out, values)
 
 
-def within_cap(zoom, corrections: np.ndarray, max_zoom: float) -> np.ndarray:
-    """``zoom`` (per frame) lowered where it would magnify ``corrections`` (N, 3, 3) -- their own scale included,
-    or that of any blend of them with no correction -- past ``max_zoom``; never below 1 (N,)."""
+def within_cap(zoom, corrections: np.ndarray, max_zoom: float) -> tuple[np.ndarray, np.ndarray]:
+    """What keeps the output's magnification within ``max_zoom`` where ``corrections`` (N, 3, 3) have a scale of
+    their own: ``zoom`` (per frame) lowered where it would magnify them -- or any blend of them with no
+    correction -- past the cap (never below 1), and the largest share (of the log-scale) of each correction
+    that magnifies by at most the cap ((N,), (N,))."""
     from .warp import linear_scale
 
-    cap = np.maximum(float(max_zoom) / np.maximum(linear_scale(corrections), 1.0), 1.0)
-    return np.minimum(np.broadcast_to(np.asarray(zoom, dtype=np.float64), cap.shape), cap)
-
-
-def share_within_cap(corrections: np.ndarray, max_zoom: float) -> np.ndarray:
-    """Per frame, the largest share (of the log-scale) of ``corrections`` that magnifies by at most ``max_zoom`` (N,)."""
-    from .warp import linear_scale
-
-    log_s = np.log(np.maximum(linear_scale(corrections), 1e-9))
-    limit = np.log(float(max_zoom))
-    return np.where(log_s > limit, limit / np.maximum(log_s, 1e-12), 1.0)
+    scale = linear_scale(corrections)
+    cap = np.maximum(float(max_zoom) / np.maximum(scale, 1.0), 1.0)
+    log_s, limit = np.log(np.maximum(scale, 1e-9)), np.log(float(max_zoom))
+    share = np.where(log_s > limit, limit / np.maximum(log_s, 1e-12), 1.0)
+    return np.minimum(np.broadcast_to(np.asarray(zoom, dtype=np.float64), cap.shape), cap), share
 
 
 class _FitStream(ZoomStream):
@@ -239,11 +235,12 @@ class _FitStream(ZoomStream):
         fits = float(share_that_fits(Ws, Ww, self._zoom, self._size)[0])
         self._share = min(fits, self._share + self._rise)
         out = _blend(Ws, Ww, self._share, self._size)
-        zoom = float(within_cap(self._zoom, out, self._max)[0])
+        capped, share = within_cap(self._zoom, out, self._max)
+        zoom = float(capped[0])
         # where even the weak path needs more than max_zoom, ease towards no correction
         fits_all = required_zoom(out, self._size)[0] <= zoom
         kept = 1.0 if fits_all else float(share_that_fits(out, np.eye(3)[None], zoom, self._size)[0])
-        kept = min(kept, float(share_within_cap(out, self._max)[0]))
+        kept = min(kept, float(share[0]))
         self._kept = min(kept, self._kept + self._rise)
         if self._kept < 1.0:
             out = _blend(out, np.eye(3)[None], self._kept, self._size)
@@ -289,9 +286,9 @@ class CropBorder(BorderPolicy):
         zoom = self._zoom_plan(W, Ww)
         share = self._bound(self._fits(W, Ww, zoom))
         out = _blend(W, Ww, share, self.size)
-        zoom = within_cap(zoom, out, self.max_zoom)  # what the path's own scale magnifies, the zoom need not
+        zoom, scaled = within_cap(zoom, out, self.max_zoom)  # what the path's own scale magnifies, the zoom need not
         # where even the weak path needs more than max_zoom: ease the correction towards none
-        kept = self._bound(self._kept_fits(out, zoom))
+        kept = self._bound(self._kept_fits(out, zoom, scaled))
         return self._final(out, kept, zoom), zoom
 
     # the steps of ``plan``, shared with the stream that reproduces it
@@ -301,10 +298,10 @@ class CropBorder(BorderPolicy):
             weak = np.broadcast_to(np.eye(3), strong.shape)
         return share_that_fits(strong, weak, zoom, self.size)
 
-    def _kept_fits(self, out: np.ndarray, zoom) -> np.ndarray:
-        """Per frame: the largest share of ``out`` (the rest no correction) that ``zoom`` covers and that magnifies
-        by at most ``max_zoom``."""
-        return np.minimum(self._fits(out, None, zoom), share_within_cap(out, self.max_zoom))
+    def _kept_fits(self, out: np.ndarray, zoom, scaled: np.ndarray) -> np.ndarray:
+        """Per frame: the largest share of ``out`` (the rest no correction) that ``zoom`` covers, at most
+        ``scaled`` (the share within the cap, :func:`within_cap`)."""
+        return np.minimum(self._fits(out, None, zoom), scaled)
 
     def _bound(self, shares: np.ndarray) -> np.ndarray:
         """Shares made smooth over ``share_radius`` frames, never above the per-frame ones."""
@@ -446,10 +443,10 @@ class _PlanStream(ZoomStream):
             a, b = self._window(lo, hi, self._reach_share, self._zd, final)
             share = p._bound(self._get("fits", a, b))[lo - a:hi - a]
             out = _blend(self._get("W", lo, hi), self._get("Ww", lo, hi), share, p.size)
-            zoom = within_cap(self._get("zoom", lo, hi), out, p.max_zoom)
+            zoom, scaled = within_cap(self._get("zoom", lo, hi), out, p.max_zoom)
             s["zoom"][lo - self._base:hi - self._base] = list(zoom)
             s["out"].extend(out)
-            s["fits_out"].extend(p._kept_fits(out, zoom))
+            s["fits_out"].extend(p._kept_fits(out, zoom, scaled))
             self._sd = hi
         # kept share of the correction: a smooth bound of those; then the final corrections
         hi = self._sd if final else self._sd - self._reach_share
